@@ -1,0 +1,126 @@
+"""The catalogue of checks (SPEC §10): names, default tolerances, worst values over a task.
+
+A check is either an upper bound (the value must stay ≤ tolerance: residuals, mismatches,
+cond(Q)) or a lower bound (the value must stay ≥ tolerance: σ_min, margins). Each check keeps
+its worst value over the samples and the time of that worst value.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from hybridtask.errors import Location, UnknownNameError
+
+__all__ = [
+    "CATALOGUE",
+    "CheckDefinition",
+    "CheckResult",
+    "CheckTracker",
+    "check_tolerances",
+]
+
+
+@dataclass(frozen=True)
+class CheckDefinition:
+    """One check: ``bound`` is "max" (value ≤ tolerance) or "min" (value ≥ tolerance)."""
+
+    name: str
+    bound: str
+    tolerance: float
+    unit: str
+    description: str
+
+
+def _d(name: str, bound: str, tol: float, unit: str, text: str) -> tuple[str, CheckDefinition]:
+    return name, CheckDefinition(name, bound, tol, unit, text)
+
+
+CATALOGUE: dict[str, CheckDefinition] = dict([
+    _d("ik_residual", "max", 1e-9, "", "‖log(k(q₀)⁻¹Γ(s₀))‖ of the initial inverse kinematics"),
+    _d("initial_velocity_residual", "max", 1e-9, "m/s", "‖J q̇₀ − T ṡ₀‖ (T ṡ₀ reachable)"),
+    _d("coupling_residual", "max", 1e-9, "", "‖log(k(q)⁻¹Γ(s))‖ (11)"),
+    _d("velocity_residual", "max", 1e-9, "m/s", "‖J q̇ − T ṡ‖ (15)"),
+    _d("reciprocity_T_YR", "max", 1e-9, "", "‖TᵀY_R‖ / (‖T‖‖Y_R‖), (9)"),
+    _d("reciprocity_TK_YA", "max", 1e-9, "", "‖T_KᵀY_A‖ / (‖T_K‖‖Y_A‖), (19)"),
+    _d("sigma_min_T", "min", 1e-6, "", "σ_min(T): Γ full rank (5)"),
+    _d("sigma_min_YR", "min", 1e-6, "", "σ_min(Y_R): reaction basis full rank (8)"),
+    _d("sigma_min_Y", "min", 1e-6, "", "σ_min of [Y_A Y_R] normalized: span Y_A ∩ span Y_R = {0}"),
+    _d("sigma_min_TD_YA", "min", 1e-9, "", "σ_min(T_DᵀY_A): active forces do work (20)"),
+    _d("BE_min_eigenvalue", "min", 1e-12, "", "smallest eigenvalue of B_E (10b)"),
+    _d("mode_mismatch", "max", 1e-6, "N or N·m", "|λ_A from (36) − λ_A profile| where both given"),
+    _d("path_ik_residual", "max", 1e-9, "", "IK residual along the task (reachability)"),
+    _d("joint_limit_margin", "min", 0.0, "rad", "distance to the nearest joint position limit"),
+    _d("sigma_min_J", "min", 1e-3, "", "σ_min(J): the arm is not singular (33)"),
+    _d("sigma_min_JtYR", "min", 1e-6, "", "σ_min(JᵀY_R): no jamming (Remark 7)"),
+    _d("cond_Q", "max", 1e8, "", "condition number of Q (24b)"),
+    _d("constraint", "min", -1e-9, "", "user contact constraint margin (≥ 0 satisfied)"),
+])
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The outcome of one check over a task."""
+
+    name: str
+    bound: str
+    value: float  # worst value over the samples
+    tolerance: float
+    passed: bool
+    time: float | None  # time of the worst value [s] (None: not time-dependent)
+    detail: str = ""
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready (non-finite values as strings)."""
+        def num(x: float | None) -> float | str | None:
+            return x if x is None or math.isfinite(x) else str(x)
+        return {"name": self.name, "bound": self.bound, "value": num(self.value),
+                "tolerance": self.tolerance, "passed": self.passed, "time": num(self.time),
+                "detail": self.detail}
+
+
+def check_tolerances(
+    overrides: Mapping[str, float], locations: Mapping[str, Location], constraint_names: list[str],
+) -> dict[str, float]:
+    """Default tolerances with the task file's overrides; unknown names are an error."""
+    tolerances = {name: c.tolerance for name, c in CATALOGUE.items()}
+    for name in constraint_names:
+        tolerances[f"constraint.{name}"] = CATALOGUE["constraint"].tolerance
+    for name, value in overrides.items():
+        if name not in tolerances:
+            raise UnknownNameError(locations.get(name), "check", name, tolerances)
+        tolerances[name] = float(value)
+    return tolerances
+
+
+class CheckTracker:
+    """Keeps the worst value (and its time) of each check over the samples."""
+
+    def __init__(self, tolerances: Mapping[str, float]) -> None:
+        self.tolerances = dict(tolerances)
+        self._worst: dict[str, tuple[float, float | None, str]] = {}
+
+    def _bound(self, name: str) -> str:
+        return CATALOGUE[name.split(".")[0]].bound
+
+    def update(self, name: str, value: float, t: float | None = None, detail: str = "") -> None:
+        """Record ``value`` of check ``name`` at time ``t``; NaN counts as worst."""
+        old = self._worst.get(name)
+        worse = (old is None or math.isnan(value) or
+                 (value > old[0] if self._bound(name) == "max" else value < old[0]))
+        if old is not None and math.isnan(old[0]):
+            worse = False
+        if worse:
+            self._worst[name] = (float(value), t, detail)
+
+    def results(self) -> list[CheckResult]:
+        """Every recorded check with pass/fail, in the order first recorded."""
+        out = []
+        for name, (value, t, detail) in self._worst.items():
+            tol = self.tolerances[name]
+            bound = self._bound(name)
+            ok = (value <= tol) if bound == "max" else (value >= tol)
+            out.append(CheckResult(name, bound, value, tol, bool(ok and not math.isnan(value)),
+                                   t, detail))
+        return out

@@ -1,0 +1,45 @@
+"""User contact constraints, e.g. (53) λ_A ≥ 0 and (54) ‖λ_R‖ ≤ r λ_A (SPEC §6).
+
+Each constraint is an expression with one comparison over the parameters, the coordinates,
+their rates and the force components by name; its margin (≥ 0 when satisfied) is checked at
+every sample.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.environment import EnvironmentModel
+from hybridtask.taskfile.expressions import parse_expression
+from hybridtask.taskfile.spec import ConstraintSpec
+
+__all__ = ["ContactConstraints"]
+
+
+class ContactConstraints:
+    """The task's contact constraints as one CasADi function of (s, ṡ, λ_A, λ_R)."""
+
+    def __init__(self, constraints: tuple[ConstraintSpec, ...], env: EnvironmentModel) -> None:
+        self.names = tuple(f"constraint.{c.name}" for c in constraints)
+        lam_A = ca.SX.sym("lambda_A", env.d)
+        lam_R = ca.SX.sym("lambda_R", 6 - env.e)
+        symbols = env.symbols
+        for i, name in enumerate(env.active_names):
+            symbols[name] = lam_A[i]
+        for i, name in enumerate(env.reaction_names):
+            symbols[name] = lam_R[i]
+        margins = [parse_expression(c.expression, symbols, allow_comparison=True)
+                   for c in constraints]
+        self._fn = ca.Function("contact_constraints",
+                               [env.s_symbol, env.sdot_symbol, lam_A, lam_R],
+                               [ca.vertcat(*margins) if margins else ca.SX(0, 1)])
+
+    def margins(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
+                lambda_R: ArrayLike) -> NDArray[np.float64]:
+        """The margin of each constraint (≥ 0: satisfied), in the order of the task file."""
+        if not self.names:
+            return np.zeros(0)
+        args = [np.asarray(x, dtype=np.float64) for x in (s, sdot, lambda_A, lambda_R)]
+        return np.asarray(self._fn(*args).full()).ravel()

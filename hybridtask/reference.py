@@ -1,0 +1,180 @@
+"""The task's desired trajectory in (s, λ) (paper §IV, SPEC §6).
+
+Each kinematic coordinate follows its motion profile (default: hold), each reaction
+component its force profile (default 0). Each dynamic coordinate i is driven by motion (its
+s_D profile) or by force (the profile of its active component λ_A,i); the environment's
+dynamics (14b), T_DᵀY_A λ_A − B_E s̈_D = n_E, gives the d quantities left (35)–(36), so the
+whole desired trajectory follows from the environment alone: force-driven coordinates are
+integrated (RK4 at the task rate).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.errors import TaskFileError
+from hybridtask.profiles import Profile, constant_profile, shape_profile
+from hybridtask.taskfile.spec import Task
+
+__all__ = [
+    "ReferenceSample",
+    "TaskProfiles",
+    "reference_trajectory",
+    "solve_environment_mix",
+    "task_profiles",
+]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class TaskProfiles:
+    """Every profile of the task and the mode of each dynamic coordinate."""
+
+    motion: dict[str, Profile]  # every coordinate with a motion profile (s_K always)
+    force: dict[str, Profile]  # active components in force mode and every reaction component
+    modes: tuple[str, ...]  # per dynamic coordinate: "motion" | "force" | "both"
+    duration: float  # [s]
+    rate: float  # [Hz]
+
+    @property
+    def motion_mask(self) -> NDArray[np.bool_]:
+        """True for dynamic coordinates driven by motion (including "both")."""
+        return np.array([m != "force" for m in self.modes], dtype=bool)
+
+    @property
+    def samples(self) -> int:
+        """Number of samples of the task at its rate, t = 0 … duration."""
+        return round(self.duration * self.rate) + 1
+
+
+class ReferenceSample(NamedTuple):
+    """The desired state and forces at one sample."""
+
+    t: float
+    s: Array
+    sdot: Array
+    sddot: Array
+    lambda_A: Array  # from the profile (force mode) or from (36) (motion mode)
+    lambda_R: Array
+    lambda_A_profile: Array  # the force profile where given (NaN where not)
+
+
+def task_profiles(task: Task, env: EnvironmentModel) -> TaskProfiles:
+    """Shape every profile and decide the mode of each dynamic coordinate (SPEC §6)."""
+    section = task.task
+    params = task.parameters
+    motion: dict[str, Profile] = {}
+    for i, name in enumerate(env.names):
+        spec = section.motion.get(name)
+        motion[name] = (constant_profile(name, float(env.s0[i])) if spec is None else
+                        shape_profile(spec, params, smooth=True, initial=float(env.s0[i])))
+    force: dict[str, Profile] = {}
+    modes = []
+    for name_D, name_A in zip(env.names_D, env.active_names, strict=True):
+        has_motion, has_force = name_D in section.motion, name_A in section.force
+        if not (has_motion or has_force):
+            raise TaskFileError(section.location, f"dynamic coordinate '{name_D}' is driven by "
+                                f"neither motion nor force: give task.motion.{name_D} or "
+                                f"task.force.{name_A}")
+        if not has_motion:
+            del motion[name_D]
+        modes.append("both" if has_motion and has_force else
+                     "motion" if has_motion else "force")
+        if has_force:
+            force[name_A] = shape_profile(section.force[name_A], params, smooth=False)
+    for name in env.reaction_names:
+        spec = section.force.get(name)
+        force[name] = (constant_profile(name, 0.0) if spec is None else
+                       shape_profile(spec, params, smooth=False))
+    longest = max([p.duration for p in (*motion.values(), *force.values())], default=0.0)
+    duration = section.duration if section.duration is not None else longest
+    if duration < longest - 1e-9:
+        raise TaskFileError(section.location, f"task.duration is {duration:g} s but a profile "
+                            f"lasts {longest:g} s")
+    if duration <= 0:
+        raise TaskFileError(section.location, "the task has zero duration: give task.duration "
+                            "or a profile that moves")
+    return TaskProfiles(motion, force, tuple(modes), float(duration), float(section.rate))
+
+
+def solve_environment_mix(
+    env: EnvironmentTerms, k: int, motion_mask: NDArray[np.bool_], sddot_D: ArrayLike,
+    lambda_A: ArrayLike,
+) -> tuple[Array, Array]:
+    """Complete (λ_A, s̈_D) from (14b): known s̈_D where motion, known λ_A where force.
+
+    Solves (T_DᵀY_A) λ_A − B_E s̈_D = n_E for the d unknowns; returns (λ_A, s̈_D).
+    """
+    lam = np.array(lambda_A, dtype=float)
+    acc = np.array(sddot_D, dtype=float)
+    d = len(motion_mask)
+    if d == 0:
+        return lam, acc
+    A = env.T[:, k:].T @ env.Y_A
+    M, F = motion_mask, ~motion_mask
+    lhs = np.column_stack((A[:, M], -env.B_E[:, F]))
+    rhs = env.n_E - A[:, F] @ lam[F] + env.B_E[:, M] @ acc[M]
+    z = np.linalg.solve(lhs, rhs)
+    n_m = int(M.sum())
+    lam[M] = z[:n_m]
+    acc[F] = z[n_m:]
+    return lam, acc
+
+
+def reference_trajectory(
+    profiles: TaskProfiles, env: EnvironmentModel, *, rate: float | None = None,
+) -> Iterator[ReferenceSample]:
+    """The desired trajectory at every sample; force-driven s_D integrated by RK4."""
+    rate = profiles.rate if rate is None else rate
+    h = 1.0 / rate
+    n = round(profiles.duration * rate) + 1
+    k, _d = env.k, env.d
+    M = profiles.motion_mask
+    free = np.concatenate((np.zeros(k, dtype=bool), ~M))  # force-driven coordinates in s
+    s = env.s0.copy()
+    sd = env.sdot0.copy()
+
+    def prescribed(t: float) -> tuple[Array, Array, Array, Array, Array]:
+        ps, pv, pa = np.zeros(env.e), np.zeros(env.e), np.zeros(env.e)
+        for i, name in enumerate(env.names):
+            if name in profiles.motion:
+                x = profiles.motion[name].at(t)
+                ps[i], pv[i], pa[i] = x.value, x.rate, x.acceleration
+        lam_A = np.array([profiles.force[a].at(t).value if a in profiles.force else np.nan
+                          for a in env.active_names])
+        lam_R = np.array([profiles.force[r].at(t).value for r in env.reaction_names])
+        return ps, pv, pa, lam_A, lam_R
+
+    def accelerations(t: float, s_free: Array, sd_free: Array) -> tuple[Array, ...]:
+        ps, pv, pa, lam_A, lam_R = prescribed(t)
+        ss, ssd = ps.copy(), pv.copy()
+        ss[free], ssd[free] = s_free, sd_free
+        terms = env.terms(ss, ssd)
+        lam, acc_D = solve_environment_mix(terms, k, M, pa[k:], np.nan_to_num(lam_A))
+        acc = pa.copy()
+        acc[k:] = acc_D
+        return ss, ssd, acc, lam, lam_R, lam_A
+
+    for i in range(n):
+        t = i * h
+        ss, ssd, acc, lam, lam_R, lam_A = accelerations(t, s[free], sd[free])
+        s, sd = ss, ssd
+        yield ReferenceSample(t, s.copy(), sd.copy(), acc, lam, lam_R, lam_A)
+        if free.any():  # RK4 on the force-driven coordinates
+            x0, v0 = s[free], sd[free]
+            a1 = acc[free]
+            a2 = accelerations(t + h / 2, x0 + h / 2 * v0, v0 + h / 2 * a1)[2][free]
+            v2 = v0 + h / 2 * a1
+            a3 = accelerations(t + h / 2, x0 + h / 2 * v2, v0 + h / 2 * a2)[2][free]
+            v3 = v0 + h / 2 * a2
+            v4 = v0 + h * a3
+            a4 = accelerations(t + h, x0 + h * v3, v4)[2][free]
+            s[free] = x0 + h / 6 * (v0 + 2 * v2 + 2 * v3 + v4)
+            sd[free] = v0 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)

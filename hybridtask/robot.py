@@ -1,0 +1,625 @@
+"""The robot side of the contact (SPEC §1, §4): a URDF through Pinocchio.
+
+:class:`RobotModel` loads a URDF, places its base in the world frame W, adds the contact frame
+C (a URDF frame plus a fixed tool offset) and evaluates the terms of the robot dynamics (14a)
+
+    B(q) q̈ + n(q, q̇) = u − Jᵀ(q) F,    n = Coriolis/centrifugal + gravity + D q̇,
+
+with J the ``LOCAL_WORLD_ALIGNED`` frame Jacobian of C (linear rows first) and J̇q̇ the
+*classical* acceleration of C at q̈ = 0. It also solves the initial inverse kinematics
+k(q) = Γ(s₀) on the full 6-D pose (log-SE(3) error) by damped least squares within the
+joint limits.
+
+Only revolute and prismatic joints (nq = nv = 1 each) are supported.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.errors import Location, RobotModelError, UnknownNameError
+from hybridtask.taskfile.spec import RobotSpec, Transform
+
+__all__ = ["CONTACT_FRAME", "IKResult", "RobotModel", "RobotTerms", "transform_to_se3"]
+
+CONTACT_FRAME = "hybridtask_contact"
+"""Name of the operational frame added to the Pinocchio model for the contact frame C."""
+
+_IDENTITY = Transform()
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
+
+# Keys under which a task-file loader may record the location of each robot field.
+_FIELD_KEYS: dict[str, tuple[str, ...]] = {
+    "urdf": ("urdf",),
+    "frame": ("frame",),
+    "tool": ("tool",),
+    "base": ("base",),
+    "seed": ("seed",),
+    "damping": ("damping",),
+    "effort_limit": ("effort_limit", "limits.effort", "limits"),
+    "velocity_limit": ("velocity_limit", "limits.velocity", "limits"),
+    "position_lower": ("position_lower", "limits.position_lower", "limits.lower", "limits"),
+    "position_upper": ("position_upper", "limits.position_upper", "limits.upper", "limits"),
+}
+
+
+def transform_to_se3(transform: Transform) -> pin.SE3:
+    """The placement of a :class:`Transform`: translation [m], R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    rotation = pin.rpy.rpyToMatrix(*(float(a) for a in transform.rpy))
+    return pin.SE3(rotation, np.array(transform.xyz, dtype=np.float64))
+
+
+@dataclass(frozen=True, slots=True)
+class RobotTerms:
+    """The robot's dynamic and kinematic terms at one state (q, q̇), all in W.
+
+    Attributes:
+        B: mass matrix B(q), n×n symmetric positive definite [kg·m², kg].
+        n: Coriolis/centrifugal + gravity + joint damping D q̇, length n [N·m, N].
+        J: 6×n ``LOCAL_WORLD_ALIGNED`` Jacobian of C, linear rows first [m, 1].
+        Jdot_qdot: J̇q̇ = classical acceleration (r̈, ω̇) of C at q̈ = 0 [m/s², rad/s²].
+        pose: placement k(q) of C in W.
+    """
+
+    B: NDArray[np.float64]
+    n: NDArray[np.float64]
+    J: NDArray[np.float64]
+    Jdot_qdot: NDArray[np.float64]
+    pose: pin.SE3
+
+
+@dataclass(frozen=True, slots=True)
+class IKResult:
+    """Outcome of :meth:`RobotModel.inverse_kinematics`.
+
+    Attributes:
+        q: final configuration, within the joint limits [rad, m].
+        residual: ‖log₆(k(q)⁻¹ target)‖ at ``q`` [mixed: m and rad].
+        iterations: damped least-squares iterations performed.
+        converged: whether ``residual`` reached the tolerance.
+    """
+
+    q: NDArray[np.float64]
+    residual: float
+    iterations: int
+    converged: bool
+
+
+def _readonly(array: NDArray[np.float64]) -> NDArray[np.float64]:
+    array = np.array(array, dtype=np.float64)
+    array.setflags(write=False)
+    return array
+
+
+class RobotModel:
+    """A robot arm from a URDF with its contact frame C, evaluated by Pinocchio.
+
+    Build it with :meth:`from_spec` (from a task file's ``robot`` section) or
+    :meth:`from_urdf`. The model keeps one ``pin.Data``; every method returns fresh arrays.
+    Not thread-safe (share nothing between threads, or build one model per thread).
+    """
+
+    __slots__ = (
+        "_base",
+        "_damping",
+        "_data",
+        "_effort",
+        "_frame_id",
+        "_frame_name",
+        "_joint_names",
+        "_lower",
+        "_model",
+        "_n",
+        "_seed",
+        "_tool",
+        "_upper",
+        "_upper_mask",
+        "_urdf_path",
+        "_urdf_text",
+        "_velocity",
+        "_zeros",
+    )
+
+    _base: pin.SE3
+    _damping: NDArray[np.float64]
+    _data: pin.Data
+    _effort: NDArray[np.float64]
+    _frame_id: int
+    _frame_name: str
+    _joint_names: tuple[str, ...]
+    _lower: NDArray[np.float64]
+    _model: pin.Model
+    _n: int
+    _seed: NDArray[np.float64]
+    _tool: pin.SE3
+    _upper: NDArray[np.float64]
+    _upper_mask: NDArray[np.bool_]
+    _urdf_path: Path
+    _urdf_text: str
+    _velocity: NDArray[np.float64]
+    _zeros: NDArray[np.float64]
+
+    def __init__(self) -> None:
+        raise TypeError("use RobotModel.from_spec(...) or RobotModel.from_urdf(...)")
+
+    # ------------------------------------------------------------------ construction
+
+    @classmethod
+    def from_spec(cls, spec: RobotSpec) -> RobotModel:
+        """The robot a task file's ``robot`` section describes (paths as given in ``spec``)."""
+
+        def where(name: str) -> Location | None:
+            for key in _FIELD_KEYS.get(name, (name,)):
+                if key in spec.field_locations:
+                    return spec.field_locations[key]
+            return spec.location
+
+        return cls._build(
+            Path(spec.urdf),
+            spec.frame,
+            tool=spec.tool,
+            base=spec.base,
+            damping=spec.damping,
+            effort_limit=spec.effort_limit,
+            velocity_limit=spec.velocity_limit,
+            position_lower=spec.position_lower,
+            position_upper=spec.position_upper,
+            seed=spec.seed,
+            where=where,
+        )
+
+    @classmethod
+    def from_urdf(
+        cls,
+        path: str | Path,
+        frame: str,
+        tool: Transform = _IDENTITY,
+        base: Transform = _IDENTITY,
+        damping: ArrayLike | float | None = None,
+        effort_limit: ArrayLike | None = None,
+        velocity_limit: ArrayLike | None = None,
+        position_lower: ArrayLike | None = None,
+        position_upper: ArrayLike | None = None,
+        seed: ArrayLike | None = None,
+    ) -> RobotModel:
+        """Load ``path`` with contact frame C = ``frame`` · ``tool`` and the base at ``base``.
+
+        Args:
+            path: URDF file.
+            frame: name of a URDF frame (link, joint or fixed frame) C is attached to.
+            tool: fixed offset of C from ``frame`` [m, rad].
+            base: placement of the robot's root in W [m, rad].
+            damping: joint viscous damping D, one number or n [N·m·s/rad]; default: URDF's.
+            effort_limit: overrides of the URDF's effort limits, n [N·m, N].
+            velocity_limit: overrides of the URDF's velocity limits, n [rad/s, m/s].
+            position_lower: overrides of the URDF's lower position limits, n [rad, m].
+            position_upper: overrides of the URDF's upper position limits, n [rad, m].
+            seed: IK seed, n [rad, m]; default: the middle of the joint range.
+        """
+        return cls._build(
+            Path(path),
+            frame,
+            tool=tool,
+            base=base,
+            damping=damping,
+            effort_limit=effort_limit,
+            velocity_limit=velocity_limit,
+            position_lower=position_lower,
+            position_upper=position_upper,
+            seed=seed,
+            where=lambda _name: None,
+        )
+
+    @classmethod
+    def _build(
+        cls,
+        path: Path,
+        frame: str,
+        *,
+        tool: Transform,
+        base: Transform,
+        damping: ArrayLike | float | None,
+        effort_limit: ArrayLike | None,
+        velocity_limit: ArrayLike | None,
+        position_lower: ArrayLike | None,
+        position_upper: ArrayLike | None,
+        seed: ArrayLike | None,
+        where: Callable[[str], Location | None],
+    ) -> RobotModel:
+        if not path.is_file():
+            raise RobotModelError(where("urdf"), f"URDF file not found: {path}")
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as e:
+            raise RobotModelError(where("urdf"), f"cannot read URDF file {path}: {e}") from e
+        try:
+            model = pin.buildModelFromXML(text)
+        except Exception as e:  # Pinocchio raises ValueError/RuntimeError/... on bad URDF
+            raise RobotModelError(where("urdf"), f"cannot parse URDF file {path}: {e}") from e
+
+        for joint_id in range(1, model.njoints):
+            joint = model.joints[joint_id]
+            if joint.nq != 1 or joint.nv != 1:
+                raise RobotModelError(
+                    where("urdf"),
+                    f"joint '{model.names[joint_id]}' of {path} is a {joint.shortname()} joint "
+                    f"(nq={joint.nq}, nv={joint.nv}); only revolute and prismatic joints "
+                    '(nq = nv = 1) are supported: use type="revolute" with limits instead of '
+                    '"continuous", and no floating base',
+                )
+        n = model.nv
+        if n == 0:
+            raise RobotModelError(where("urdf"), f"URDF file {path} has no movable joints")
+        joint_names = tuple(model.names[1:])
+
+        if not model.existFrame(frame):
+            names = [f.name for f in model.frames if f.name != "universe"]
+            raise UnknownNameError(where("frame"), "frame", frame, dict.fromkeys(names))
+        parent_frame_id = model.getFrameId(frame)
+
+        # Base placement: every joint and frame attached to the universe moves with it.
+        base_se3 = transform_to_se3(base)
+        for joint_id in range(1, model.njoints):
+            if model.parents[joint_id] == 0:
+                model.jointPlacements[joint_id] = base_se3 * model.jointPlacements[joint_id]
+        for frame_id in range(1, len(model.frames)):
+            f = model.frames[frame_id]
+            if f.parentJoint == 0:
+                f.placement = base_se3 * f.placement
+                model.frames[frame_id] = f
+        model.inertias[0] = model.inertias[0].se3Action(base_se3)
+
+        # Contact frame C = frame · tool.
+        parent = model.frames[parent_frame_id]
+        tool_se3 = transform_to_se3(tool)
+        contact = pin.Frame(
+            CONTACT_FRAME,
+            parent.parentJoint,
+            parent_frame_id,
+            parent.placement * tool_se3,
+            pin.FrameType.OP_FRAME,
+        )
+        frame_id = model.addFrame(contact, False)
+
+        def vector(name: str, value: ArrayLike | None, default: NDArray[np.float64]) -> NDArray:
+            if value is None:
+                return np.array(default, dtype=np.float64)
+            array = np.asarray(value, dtype=np.float64)
+            if name == "damping" and (array.ndim == 0 or array.shape == (1,)):
+                array = np.full(n, float(array.reshape(-1)[0]))
+            if array.shape != (n,):
+                raise RobotModelError(
+                    where(name),
+                    f"{name} has {array.size} values, expected n = {n} "
+                    f"(joints {', '.join(joint_names)})",
+                )
+            if not np.all(np.isfinite(array)) and name not in ("position_lower", "position_upper"):
+                raise RobotModelError(where(name), f"{name} must be finite, got {array.tolist()}")
+            return array
+
+        lower = vector("position_lower", position_lower, model.lowerPositionLimit)
+        upper = vector("position_upper", position_upper, model.upperPositionLimit)
+        velocity = vector("velocity_limit", velocity_limit, model.velocityLimit)
+        effort = vector("effort_limit", effort_limit, model.effortLimit)
+        damp = vector("damping", damping, model.damping)
+        for name, array in (("velocity_limit", velocity), ("effort_limit", effort)):
+            bad = [joint_names[i] for i in np.flatnonzero(~(array > 0.0))]
+            if bad:
+                raise RobotModelError(
+                    where(name), f"{name} must be positive; not so for joints {', '.join(bad)}"
+                )
+        bad = [joint_names[i] for i in np.flatnonzero(damp < 0.0)]
+        if bad:
+            raise RobotModelError(
+                where("damping"), f"damping must be >= 0; not so for joints {', '.join(bad)}"
+            )
+        bad = [joint_names[i] for i in np.flatnonzero(~(lower <= upper))]
+        if bad:
+            raise RobotModelError(
+                where("position_lower"),
+                f"lower position limit above the upper one for joints {', '.join(bad)}",
+            )
+        model.lowerPositionLimit = lower.copy()
+        model.upperPositionLimit = upper.copy()
+        model.velocityLimit = velocity.copy()
+        model.effortLimit = effort.copy()
+        model.damping = damp.copy()  # bookkeeping only: Pinocchio's algorithms ignore it
+
+        mid = np.where(
+            np.isfinite(lower) & np.isfinite(upper),
+            0.5 * (lower + upper),
+            np.clip(0.0, lower, upper),
+        )
+        q_seed = vector("seed", seed, mid)
+        outside = [joint_names[i] for i in np.flatnonzero((q_seed < lower) | (q_seed > upper))]
+        if outside:
+            raise RobotModelError(
+                where("seed"), f"seed is outside the joint limits for joints {', '.join(outside)}"
+            )
+
+        self = object.__new__(cls)
+        self._model = model
+        self._data = model.createData()
+        self._n = n
+        self._joint_names = joint_names
+        self._frame_id = frame_id
+        self._frame_name = frame
+        self._tool = tool_se3
+        self._base = base_se3
+        self._lower = _readonly(lower)
+        self._upper = _readonly(upper)
+        self._velocity = _readonly(velocity)
+        self._effort = _readonly(effort)
+        self._damping = _readonly(damp)
+        self._seed = _readonly(q_seed)
+        self._urdf_path = path
+        self._urdf_text = text
+        self._zeros = np.zeros(n)
+        self._upper_mask = np.triu(np.ones((n, n), dtype=bool))
+        return self
+
+    # ------------------------------------------------------------------ properties
+
+    @property
+    def n(self) -> int:
+        """Number of joints (nq = nv = n)."""
+        return self._n
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Names of the joints, in the order of q."""
+        return self._joint_names
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        """Lower joint position limits [rad, m]."""
+        return self._lower
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        """Upper joint position limits [rad, m]."""
+        return self._upper
+
+    @property
+    def velocity_limit(self) -> NDArray[np.float64]:
+        """Joint velocity limits [rad/s, m/s]."""
+        return self._velocity
+
+    @property
+    def effort_limit(self) -> NDArray[np.float64]:
+        """Joint effort (torque/force) limits [N·m, N]."""
+        return self._effort
+
+    @property
+    def damping(self) -> NDArray[np.float64]:
+        """Joint viscous damping D (diagonal) [N·m·s/rad, N·s/m]."""
+        return self._damping
+
+    @property
+    def seed(self) -> NDArray[np.float64]:
+        """Default IK seed: the task's, else the middle of the joint range [rad, m]."""
+        return self._seed
+
+    @property
+    def model(self) -> pin.Model:
+        """The Pinocchio model (base placed, contact frame added). Do not modify."""
+        return self._model
+
+    @property
+    def frame_id(self) -> int:
+        """Pinocchio frame index of the contact frame C."""
+        return self._frame_id
+
+    @property
+    def frame_name(self) -> str:
+        """Name of the URDF frame C is attached to."""
+        return self._frame_name
+
+    @property
+    def tool(self) -> pin.SE3:
+        """Fixed placement of C relative to the URDF frame."""
+        return self._tool.copy()
+
+    @property
+    def base(self) -> pin.SE3:
+        """Placement of the robot's root in W."""
+        return self._base.copy()
+
+    @property
+    def urdf_path(self) -> Path:
+        """Path of the URDF file."""
+        return self._urdf_path
+
+    @property
+    def urdf_text(self) -> str:
+        """Text of the URDF file, as loaded."""
+        return self._urdf_text
+
+    def __repr__(self) -> str:
+        return (
+            f"RobotModel({str(self._urdf_path)!r}, frame={self._frame_name!r}, n={self._n}, "
+            f"joints={self._joint_names})"
+        )
+
+    # ------------------------------------------------------------------ evaluation
+
+    def _vec(self, x: ArrayLike, what: str) -> NDArray[np.float64]:
+        array = np.asarray(x, dtype=np.float64)
+        if array.shape != (self._n,):
+            raise ValueError(f"{what} must have shape ({self._n},), got {array.shape}")
+        return array
+
+    def contact_pose(self, q: ArrayLike) -> pin.SE3:
+        """k(q): placement of the contact frame C in W [m, rad]."""
+        q = self._vec(q, "q")
+        pin.forwardKinematics(self._model, self._data, q)
+        return pin.updateFramePlacement(self._model, self._data, self._frame_id).copy()
+
+    def terms(self, q: ArrayLike, qdot: ArrayLike) -> RobotTerms:
+        """B, n (with D q̇), J, J̇q̇ and k(q) at (q [rad], q̇ [rad/s]); see :class:`RobotTerms`."""
+        q = self._vec(q, "q")
+        qdot = self._vec(qdot, "qdot")
+        model, data, fid = self._model, self._data, self._frame_id
+        pin.forwardKinematics(model, data, q, qdot, self._zeros)
+        pin.computeJointJacobians(model, data)  # uses data.oMi from the pass above
+        J = pin.getFrameJacobian(model, data, fid, _LWA).copy()
+        jdot_qdot = pin.getFrameClassicalAcceleration(model, data, fid, _LWA).vector.copy()
+        pose = pin.updateFramePlacement(model, data, fid).copy()
+        M = pin.crba(model, data, q)  # upper triangle only
+        B = np.where(self._upper_mask, M, M.T)  # a fresh symmetric copy
+        nle = pin.nonLinearEffects(model, data, q, qdot) + self._damping * qdot
+        return RobotTerms(B=B, n=nle, J=J, Jdot_qdot=jdot_qdot, pose=pose)
+
+    def jacobian(self, q: ArrayLike) -> NDArray[np.float64]:
+        """J(q): 6×n ``LOCAL_WORLD_ALIGNED`` Jacobian of C, linear rows first [m, 1]."""
+        q = self._vec(q, "q")
+        pin.computeJointJacobians(self._model, self._data, q)
+        return pin.getFrameJacobian(self._model, self._data, self._frame_id, _LWA).copy()
+
+    def mass_matrix(self, q: ArrayLike) -> NDArray[np.float64]:
+        """B(q): symmetric n×n joint-space mass matrix [kg·m², kg]."""
+        M = pin.crba(self._model, self._data, self._vec(q, "q"))
+        return np.where(self._upper_mask, M, M.T)
+
+    def gravity(self, q: ArrayLike) -> NDArray[np.float64]:
+        """g(q): generalized gravity torques [N·m, N]."""
+        q = self._vec(q, "q")
+        return pin.computeGeneralizedGravity(self._model, self._data, q).copy()
+
+    def kinetic_energy(self, q: ArrayLike, qdot: ArrayLike) -> float:
+        """Kinetic energy ½ q̇ᵀB(q)q̇ of the robot [J]."""
+        q = self._vec(q, "q")
+        qdot = self._vec(qdot, "qdot")
+        return float(pin.computeKineticEnergy(self._model, self._data, q, qdot))
+
+    def potential_energy(self, q: ArrayLike) -> float:
+        """Gravitational potential energy of the robot relative to W's origin [J]."""
+        q = self._vec(q, "q")
+        return float(pin.computePotentialEnergy(self._model, self._data, q))
+
+    def singular_values(self, q: ArrayLike) -> NDArray[np.float64]:
+        """Singular values of J(q), descending [mixed units]."""
+        return np.asarray(np.linalg.svd(self.jacobian(q), compute_uv=False), dtype=np.float64)
+
+    def velocity_from_contact(self, q: ArrayLike, v: ArrayLike) -> NDArray[np.float64]:
+        """Least-norm q̇ [rad/s] with J(q) q̇ = v (v = (ṙ [m/s], ω [rad/s]) in W)."""
+        v = np.asarray(v, dtype=np.float64)
+        if v.shape != (6,):
+            raise ValueError(f"v must have shape (6,), got {v.shape}")
+        qdot, *_ = np.linalg.lstsq(self.jacobian(q), v, rcond=None)
+        return np.asarray(qdot, dtype=np.float64)
+
+    def clip(self, q: ArrayLike) -> NDArray[np.float64]:
+        """q clipped into [lower, upper] [rad, m]."""
+        return np.clip(self._vec(q, "q"), self._lower, self._upper)
+
+    # ------------------------------------------------------------------ inverse kinematics
+
+    def _pose_error(
+        self, q: NDArray[np.float64], target: pin.SE3
+    ) -> tuple[NDArray[np.float64], pin.SE3]:
+        pin.forwardKinematics(self._model, self._data, q)
+        current = pin.updateFramePlacement(self._model, self._data, self._frame_id)
+        error_pose = current.actInv(target)  # k(q)⁻¹ target
+        return pin.log6(error_pose).vector, error_pose
+
+    def pose_residual(self, q: ArrayLike, target: pin.SE3) -> float:
+        """‖log₆(k(q)⁻¹ target)‖ [mixed: m and rad]."""
+        error, _ = self._pose_error(self._vec(q, "q"), target)
+        return float(np.linalg.norm(error))
+
+    @staticmethod
+    def _dls_step(
+        Je: NDArray[np.float64],
+        error: NDArray[np.float64],
+        lam: float,
+        at_lower: NDArray[np.bool_],
+        at_upper: NDArray[np.bool_],
+        eye6: NDArray[np.float64],
+    ) -> NDArray[np.float64] | None:
+        """Damped least-squares step, with joints that sit on a limit and would leave it frozen."""
+        free = np.ones(Je.shape[1], dtype=bool)
+        step = np.zeros(Je.shape[1])
+        for _ in range(Je.shape[1]):
+            Jf = Je * free
+            A = Jf @ Jf.T
+            scale = max(float(np.trace(A)) / 6.0, 1e-12)
+            try:
+                step = -Jf.T @ np.linalg.solve(A + (lam * scale) * eye6, error)
+            except np.linalg.LinAlgError:
+                return None
+            if not np.all(np.isfinite(step)):
+                return None
+            blocked = free & ((at_lower & (step < 0.0)) | (at_upper & (step > 0.0)))
+            if not blocked.any():
+                break
+            free &= ~blocked
+        return step
+
+    def inverse_kinematics(
+        self,
+        target: pin.SE3,
+        seed: ArrayLike | None = None,
+        *,
+        tol: float = 1e-12,
+        max_iter: int = 500,
+    ) -> IKResult:
+        """Solve k(q) = target by damped least squares on the log-SE(3) error.
+
+        Levenberg–Marquardt with adaptive damping on e(q) = log₆(k(q)⁻¹ target) (in C's
+        local frame), de/dq = −Jlog₆(e⁻¹) J_local; every step is clipped into the joint limits
+        and accepted only if it reduces ‖e‖. Never raises on an unreachable target: the result
+        says ``converged=False`` and gives the residual.
+
+        Args:
+            target: desired placement of C in W.
+            seed: initial guess [rad, m] (clipped into the limits); default :attr:`seed`.
+            tol: residual at which to stop [mixed: m and rad].
+            max_iter: maximum number of iterations (accepted or rejected steps).
+        """
+        model, data, fid = self._model, self._data, self._frame_id
+        lower, upper = self._lower, self._upper
+        q = self.clip(self._seed if seed is None else seed)
+        error, error_pose = self._pose_error(q, target)
+        residual = float(np.linalg.norm(error))
+        eye6 = np.eye(6)
+        lam = 1e-3
+        iterations = 0
+        while residual > tol and iterations < max_iter:
+            pin.computeJointJacobians(model, data, q)
+            J_local = pin.getFrameJacobian(model, data, fid, _LOCAL)
+            Je = -pin.Jlog6(error_pose.inverse()) @ J_local  # de/dq
+            at_lower = q <= lower
+            at_upper = q >= upper
+            improved = False
+            while iterations < max_iter:
+                iterations += 1
+                step = self._dls_step(Je, error, lam, at_lower, at_upper, eye6)
+                if step is not None:
+                    q_new = np.clip(q + step, lower, upper)
+                    error_new, pose_new = self._pose_error(q_new, target)
+                    residual_new = float(np.linalg.norm(error_new))
+                    if residual_new < residual:
+                        q, error, error_pose, residual = q_new, error_new, pose_new, residual_new
+                        lam = max(lam / 10.0, 1e-14)
+                        improved = True
+                        break
+                lam *= 10.0
+                if lam > 1e8:
+                    break
+            if not improved:
+                break  # stalled: the target is out of reach (or a strict local minimum)
+        return IKResult(
+            q=q.copy(),
+            residual=residual,
+            iterations=iterations,
+            converged=bool(residual <= tol) and math.isfinite(residual),
+        )

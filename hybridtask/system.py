@@ -1,0 +1,120 @@
+"""The robot and its environment as one system: the coupling k(q) = Γ(s) (11), Jq̇ = Tṡ (15).
+
+:func:`build_system` turns a typed task into the robot model, the environment model and the
+consistent initial state (q₀ by inverse kinematics to Γ(s₀), q̇₀ least-norm from Jq̇ = Tṡ₀).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.coupled import CoupledTerms, coupled_terms
+from hybridtask.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.errors import RobotModelError
+from hybridtask.robot import RobotModel, RobotTerms
+from hybridtask.taskfile.spec import Task
+
+__all__ = ["ContactSystem", "InitialState", "SystemTerms", "build_system"]
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The consistent initial state and how it was found."""
+
+    q: Array
+    qdot: Array
+    s: Array
+    sdot: Array
+    ik_residual: float  # ‖log(k(q₀)⁻¹Γ(s₀))‖
+    ik_iterations: int
+    velocity_residual: float  # ‖J q̇₀ − T ṡ₀‖ (nonzero if T ṡ₀ ∉ span J)
+    converged: bool
+    seed: Array
+
+
+@dataclass(frozen=True)
+class SystemTerms:
+    """Robot, environment and coupled terms at one state."""
+
+    robot: RobotTerms
+    env: EnvironmentTerms
+    coupled: CoupledTerms
+
+
+class ContactSystem:
+    """A robot in contact with an environment, as the task file describes them."""
+
+    def __init__(self, task: Task, robot: RobotModel, environment: EnvironmentModel) -> None:
+        self.task = task
+        self.robot = robot
+        self.environment = environment
+
+    @property
+    def k(self) -> int:
+        """Number of kinematic coordinates."""
+        return self.environment.k
+
+    def environment_pose(self, s: ArrayLike) -> pin.SE3:
+        """Γ(s) as a placement in W."""
+        env = self.environment.terms(s, np.zeros(self.environment.e))
+        return pin.SE3(env.rotation, env.position)
+
+    def terms(self, q: ArrayLike, qdot: ArrayLike, s: ArrayLike, sdot: ArrayLike) -> SystemTerms:
+        """All terms of the coupled model (24) at (q, q̇, s, ṡ)."""
+        r = self.robot.terms(q, qdot)
+        e = self.environment.terms(s, sdot)
+        return SystemTerms(r, e, coupled_terms(r, e, self.k))
+
+    def coupling_residual(self, robot: RobotTerms, env: EnvironmentTerms) -> float:
+        """‖log(k(q)⁻¹ Γ(s))‖ of (11) [m, rad mixed]."""
+        target = pin.SE3(env.rotation, env.position)
+        return float(np.linalg.norm(pin.log6(robot.pose.actInv(target)).vector))
+
+    def velocity_residual(self, robot: RobotTerms, env: EnvironmentTerms, qdot: ArrayLike,
+                          sdot: ArrayLike) -> float:
+        """‖J q̇ − T ṡ‖ of (15)."""
+        return float(np.linalg.norm(robot.J @ np.asarray(qdot) - env.T @ np.asarray(sdot)))
+
+    def initial_state(self) -> InitialState:
+        """q₀ by IK to Γ(s₀) from the seed, q̇₀ least-norm from J q̇ = T ṡ₀ (SPEC §4).
+
+        Check ``converged``: an unreachable pose is reported, not raised.
+        """
+        env = self.environment
+        s0, sd0 = env.s0, env.sdot0
+        target = self.environment_pose(s0)
+        seed = self.task.robot.seed
+        mid = 0.5 * (self.robot.lower + self.robot.upper)
+        q_seed = np.asarray(seed, dtype=float) if seed is not None else mid
+        ik = self.robot.inverse_kinematics(target, q_seed)
+        et = env.terms(s0, sd0)
+        qd0 = self.robot.velocity_from_contact(ik.q, et.T @ sd0)
+        rt = self.robot.terms(ik.q, qd0)
+        return InitialState(ik.q, qd0, s0.copy(), sd0.copy(), ik.residual, ik.iterations,
+                            self.velocity_residual(rt, et, qd0, sd0), ik.converged, q_seed)
+
+    def require_initial_state(self) -> InitialState:
+        """:meth:`initial_state`, or an error naming the residual and the seed."""
+        init = self.initial_state()
+        if not init.converged:
+            raise RobotModelError(
+                self.task.robot.field_locations.get("seed", self.task.robot.location),
+                f"inverse kinematics to the initial pose Γ(s₀) did not converge from the seed "
+                f"{np.round(init.seed, 4).tolist()}: residual {init.ik_residual:.3g} after "
+                f"{init.ik_iterations} iterations. Move the environment or give a better "
+                "robot.seed",
+            )
+        return init
+
+
+def build_system(task: Task) -> ContactSystem:
+    """The robot (Pinocchio), the environment (CasADi) and their coupling for ``task``."""
+    robot = RobotModel.from_spec(task.robot)
+    environment = EnvironmentModel(task.environment, task.parameters)
+    return ContactSystem(task, robot, environment)

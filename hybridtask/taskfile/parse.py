@@ -1,0 +1,367 @@
+"""Task file -> typed :class:`~hybridtask.taskfile.spec.Task` (SPEC §13).
+
+Loads the YAML (:mod:`.loader`), validates it (:mod:`.schema`), then builds the typed task
+and runs the checks that need no robot or environment maths: names, counts, orders, files.
+"""
+
+from __future__ import annotations
+
+import keyword
+from pathlib import Path
+from typing import Any
+
+from hybridtask.errors import Location, TaskFileError, UnknownNameError
+from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr
+from hybridtask.taskfile.loader import Document, FieldPath, load_document
+from hybridtask.taskfile.names import check_expressions, force_names
+from hybridtask.taskfile.profiles import build_profile
+from hybridtask.taskfile.schema import validate_schema
+from hybridtask.taskfile.spec import (
+    ChecksSpec,
+    ConstraintSpec,
+    CoordinateSpec,
+    EnvironmentSpec,
+    Expr,
+    LagrangianSpec,
+    PoseSpec,
+    ProfileSpec,
+    RedundancySpec,
+    RobotSpec,
+    Rotation,
+    Task,
+    TaskSection,
+    Transform,
+)
+
+__all__ = ["MAX_COORDINATES", "load_task", "parse_document"]
+
+MAX_COORDINATES = 6
+_DEFAULT_RATE = 1000.0
+_DEFAULT_KP, _DEFAULT_KD = 400.0, 40.0
+_LIMITS = {
+    "effort": "effort_limit",
+    "velocity": "velocity_limit",
+    "lower": "position_lower",
+    "upper": "position_upper",
+}
+
+
+def load_task(path: str | Path) -> Task:
+    """Read, validate and type the task file at ``path``."""
+    document = load_document(path)
+    validate_schema(document)
+    return parse_document(document)
+
+
+def parse_document(doc: Document) -> Task:
+    """Build the typed task from a schema-valid document."""
+    task = _Parser(doc).task()
+    check_expressions(task)
+    return task
+
+
+class _Parser:
+    """Builds the typed task from a schema-valid document."""
+
+    def __init__(self, doc: Document) -> None:
+        self.doc = doc
+        self.base = doc.path.parent
+        self.parameters: dict[str, float] = {}
+        self.names: dict[str, str] = {}  # defined symbol -> what it is
+
+    # -- helpers -----------------------------------------------------------------------------
+    def loc(self, path: FieldPath) -> Location:
+        return self.doc.location(path)
+
+    def key_loc(self, path: FieldPath) -> Location:
+        return self.doc.key_location(path)
+
+    def expr(self, path: FieldPath, value: Any) -> Expr:
+        return as_expr(value, self.loc(path))
+
+    def floats(self, value: Any) -> tuple[float, ...] | None:
+        if value is None:
+            return None
+        if isinstance(value, int | float):
+            return (float(value),)
+        return tuple(float(item) for item in value)
+
+    def resolve(self, value: str) -> Path:
+        return (self.base / Path(value)).resolve()
+
+    def define(self, path: FieldPath, name: str, kind: str) -> None:
+        """Register a symbol; reject reserved names and collisions with earlier symbols."""
+        where = self.key_loc(path)
+        if not name.isidentifier() or keyword.iskeyword(name):
+            raise TaskFileError(where, f"{kind} name '{name}' is not a valid identifier")
+        if name in RESERVED_NAMES:
+            raise TaskFileError(
+                where,
+                f"{kind} name '{name}' is reserved (a function or "
+                "constant of the expression language)",
+            )
+        if name in self.names:
+            raise TaskFileError(
+                where, f"{kind} name '{name}' is already used by {self.names[name]}"
+            )
+        self.names[name] = f"the {kind} '{name}'"
+
+    # -- sections ----------------------------------------------------------------------------
+    def task(self) -> Task:
+        data = self.doc.data
+        if data.get("hybridtask") != 1 or isinstance(data.get("hybridtask"), bool):
+            raise self.doc.error(("hybridtask",), "unsupported format version: expected 1")
+        for name, value in data.get("parameters", {}).items():
+            self.define(("parameters", name), name, "parameter")
+            self.parameters[name] = float(value)
+        parameter_locations = {n: self.key_loc(("parameters", n)) for n in self.parameters}
+        robot = self.robot(data["robot"])
+        environment = self.environment(data["environment"])
+        section = self.section(data.get("task", {}), environment)
+        return Task(
+            path=self.doc.path,
+            name=data["name"],
+            description=data.get("description", ""),
+            parameters=self.parameters,
+            parameter_locations=parameter_locations,
+            robot=robot,
+            environment=environment,
+            task=section,
+            checks=self.checks(data.get("checks", {})),
+            source=self.doc.text,
+        )
+
+    def transform(self, value: dict[str, Any] | None) -> Transform:
+        value = value or {}
+        xyz = tuple(float(v) for v in value.get("xyz", (0.0, 0.0, 0.0)))
+        rpy = tuple(float(v) for v in value.get("rpy", (0.0, 0.0, 0.0)))
+        return Transform(xyz, rpy)  # type: ignore[arg-type]
+
+    def robot(self, data: dict[str, Any]) -> RobotSpec:
+        p: FieldPath = ("robot",)
+        fields = {
+            "urdf": "urdf",
+            "frame": "frame",
+            "tool": "tool",
+            "base": "base",
+            "seed": "seed",
+            "damping": "damping",
+            "limits": "limits",
+        }
+        limits = data.get("limits", {})
+        locations = {attr: self.loc((*p, key)) for key, attr in fields.items() if key in data}
+        locations.update(
+            {attr: self.loc((*p, "limits", key)) for key, attr in _LIMITS.items() if key in limits}
+        )
+        return RobotSpec(
+            urdf=self.resolve(data["urdf"]),
+            frame=data["frame"],
+            location=self.key_loc(p),
+            tool=self.transform(data.get("tool")),
+            base=self.transform(data.get("base")),
+            seed=self.floats(data.get("seed")),
+            damping=self.floats(data.get("damping")),
+            effort_limit=self.floats(limits.get("effort")),
+            velocity_limit=self.floats(limits.get("velocity")),
+            position_lower=self.floats(limits.get("lower")),
+            position_upper=self.floats(limits.get("upper")),
+            field_locations=locations,
+        )
+
+    def coordinates(self, group: str, data: dict[str, Any]) -> tuple[CoordinateSpec, ...]:
+        out = []
+        for name, value in data.items():
+            p: FieldPath = ("environment", group, name)
+            if name.endswith("_dot"):
+                raise TaskFileError(
+                    self.key_loc(p),
+                    f"coordinate name '{name}' must not end in '_dot' (reserved for rates)",
+                )
+            self.define(p, name, "coordinate")
+            self.define(p, f"{name}_dot", "rate")
+            self.names[f"{name}_dot"] = f"the rate of coordinate '{name}'"
+            velocity = value.get("velocity", 0)
+            out.append(
+                CoordinateSpec(
+                    name=name,
+                    initial=self.expr((*p, "initial"), value["initial"]),
+                    velocity=self.expr((*p, "velocity") if "velocity" in value else p, velocity),
+                    location=self.key_loc(p),
+                )
+            )
+        return tuple(out)
+
+    def environment(self, data: dict[str, Any]) -> EnvironmentSpec:
+        p: FieldPath = ("environment",)
+        kinematic = self.coordinates("kinematic", data.get("kinematic", {}))
+        dynamic = self.coordinates("dynamic", data.get("dynamic", {}))
+        k, d = len(kinematic), len(dynamic)
+        if k + d > MAX_COORDINATES:
+            group = "dynamic" if d else "kinematic"
+            raise self.doc.error(
+                (*p, group),
+                f"too many coordinates: e = k + d = {k} + {d} = {k + d}, at most {MAX_COORDINATES}",
+            )
+        pose = data["pose"]
+        position = tuple(
+            self.expr((*p, "pose", "position", i), v) for i, v in enumerate(pose["position"])
+        )
+        rotation = tuple(
+            Rotation(axis, self.expr((*p, "pose", "rotation", i, axis), angle))
+            for i, item in enumerate(pose.get("rotation", []))
+            for axis, angle in item.items()
+        )
+        weights = data.get("weights", {})
+        return EnvironmentSpec(
+            kinematic=kinematic,
+            dynamic=dynamic,
+            pose=PoseSpec(position, rotation, self.key_loc((*p, "pose"))),  # type: ignore[arg-type]
+            lagrangian=self.lagrangian(data, dynamic),
+            reaction=self.wrenches(
+                data, "reaction", MAX_COORDINATES - k - d, "6 - e reaction columns"
+            ),
+            active=self.wrenches(data, "active", d, "one active column per dynamic coordinate"),
+            weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
+            weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
+            location=self.key_loc(p),
+        )
+
+    def optional_expr(self, path: FieldPath, value: Any) -> Expr | None:
+        return None if value is None else self.expr(path, value)
+
+    def lagrangian(
+        self, env: dict[str, Any], dynamic: tuple[CoordinateSpec, ...]
+    ) -> LagrangianSpec | None:
+        p: FieldPath = ("environment", "lagrangian")
+        data = env.get("lagrangian")
+        if data is None:
+            if dynamic:
+                raise self.doc.error(
+                    p[:1],
+                    "missing required field 'lagrangian' (required "
+                    f"when there are dynamic coordinates, d = {len(dynamic)})",
+                    key=True,
+                )
+            return None
+        if not dynamic:
+            raise self.doc.error(
+                p, "a lagrangian is given but there are no dynamic coordinates (d = 0)", key=True
+            )
+        names = [c.name for c in dynamic]
+        force = {}
+        for name, value in data.get("force", {}).items():
+            if name not in names:
+                raise UnknownNameError(
+                    self.key_loc((*p, "force", name)), "dynamic coordinate", name, names
+                )
+            force[name] = self.expr((*p, "force", name), value)
+        return LagrangianSpec(
+            kinetic=self.expr((*p, "kinetic"), data["kinetic"]),
+            potential=self.expr(
+                (*p, "potential") if "potential" in data else p, data.get("potential", 0)
+            ),
+            dissipation=self.expr(
+                (*p, "dissipation") if "dissipation" in data else p, data.get("dissipation", 0)
+            ),
+            force=force,
+            location=self.key_loc(p),
+        )
+
+    def wrenches(
+        self, env: dict[str, Any], group: str, expected: int, what: str
+    ) -> dict[str, tuple[Expr, ...]] | None:
+        p: FieldPath = ("environment", group)
+        data = env.get(group)
+        if data is None:
+            return None
+        if len(data) != expected:
+            raise self.doc.error(
+                p,
+                f"expected {expected} {group} column"
+                f"{'s' if expected != 1 else ''} ({what}), got {len(data)}",
+            )
+        return {
+            name: tuple(self.expr((*p, name, i), v) for i, v in enumerate(column))
+            for name, column in data.items()
+        }
+
+    def force_names(self, env: EnvironmentSpec) -> list[str]:
+        """Active then reaction component names (given or default); define them as symbols."""
+        names: list[str] = []
+        for group, group_names in zip(("active", "reaction"), force_names(env), strict=True):
+            given = getattr(env, group) is not None
+            for name in group_names:
+                path: FieldPath = ("environment", group, name) if given else ("environment",)
+                if not given and name in self.names:
+                    raise TaskFileError(
+                        self.key_loc(path),
+                        f"the default {group} force name "
+                        f"'{name}' is already used by {self.names[name]}; "
+                        f"name the `{group}` columns or rename it",
+                    )
+                self.define(path, name, f"{group} force")
+                names.append(name)
+        return names
+
+    def section(self, data: dict[str, Any], env: EnvironmentSpec) -> TaskSection:
+        p: FieldPath = ("task",)
+        coordinates = [c.name for c in (*env.kinematic, *env.dynamic)]
+        forces = self.force_names(env)
+        motion = self.profiles(data.get("motion", {}), "motion", coordinates, "coordinate")
+        force = self.profiles(data.get("force", {}), "force", forces, "force component")
+        gains = data.get("gains", {})
+        red = data.get("redundancy", {})
+        redundancy = RedundancySpec(
+            objective=red.get("objective", "min_torque"),
+            posture=self.floats(red.get("posture")),
+            posture_kp=float(red.get("kp", 50.0)),
+            posture_kd=float(red.get("kd", 10.0)),
+            location=self.key_loc((*p, "redundancy")),
+        )
+        duration = data.get("duration")
+        return TaskSection(
+            rate=float(data.get("rate", _DEFAULT_RATE)),
+            duration=None if duration is None else float(duration),
+            motion=motion,
+            force=force,
+            redundancy=redundancy,
+            kp=float(gains.get("kp", _DEFAULT_KP)),
+            kd=float(gains.get("kd", _DEFAULT_KD)),
+            location=self.key_loc(p),
+        )
+
+    def profiles(
+        self, data: dict[str, Any], group: str, valid: list[str], kind: str
+    ) -> dict[str, ProfileSpec]:
+        out = {}
+        for name, value in data.items():
+            path: FieldPath = ("task", group, name)
+            if name not in valid:
+                raise UnknownNameError(self.key_loc(path), kind, name, valid)
+            out[name] = build_profile(self.doc, path, name, value)
+        return out
+
+    def checks(self, data: dict[str, Any]) -> ChecksSpec:
+        p: FieldPath = ("checks",)
+        tolerances = {name: float(v) for name, v in data.get("tolerances", {}).items()}
+        constraints: list[ConstraintSpec] = []
+        seen: dict[str, int] = {}
+        for i, item in enumerate(data.get("constraints", [])):
+            path: FieldPath = (*p, "constraints", i)
+            name = item["name"]
+            if name in seen:
+                raise self.doc.error(
+                    (*path, "name"),
+                    f"duplicate constraint name '{name}' "
+                    f"(first at checks.constraints[{seen[name]}])",
+                )
+            seen[name] = i
+            constraints.append(
+                ConstraintSpec(name, self.expr((*path, "expr"), item["expr"]), self.loc(path))
+            )
+        return ChecksSpec(
+            tolerances=tolerances,
+            tolerance_locations={n: self.key_loc((*p, "tolerances", n)) for n in tolerances},
+            torque_limits=bool(data.get("torque_limits", True)),
+            constraints=tuple(constraints),
+        )

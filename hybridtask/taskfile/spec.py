@@ -1,0 +1,204 @@
+"""The typed task: what a task file says, after parsing and schema validation (SPEC §13).
+
+Expressions stay text here (with their location); :mod:`hybridtask.environment` and
+:mod:`hybridtask.task` compile them to CasADi once the symbols are known.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from hybridtask.errors import Location
+
+__all__ = [
+    "ChecksSpec",
+    "ConstraintSpec",
+    "CoordinateSpec",
+    "EnvironmentSpec",
+    "Expr",
+    "LagrangianSpec",
+    "PoseSpec",
+    "ProfileSpec",
+    "RedundancySpec",
+    "RobotSpec",
+    "Rotation",
+    "Task",
+    "TaskSection",
+    "Transform",
+]
+
+
+@dataclass(frozen=True)
+class Expr:
+    """An expression of the task language, as written, and where it was written.
+
+    ``column_offset`` is the column of the expression's first character (a quoted scalar
+    starts one column after its mark), so errors can point inside the expression.
+    """
+
+    text: str
+    location: Location
+
+    def at(self, column_in_text: int) -> Location:
+        """Location of the character at ``column_in_text`` (0-based) of the expression."""
+        return self.location.shifted(column_in_text)
+
+
+@dataclass(frozen=True)
+class Transform:
+    """A fixed placement: translation [m] and roll-pitch-yaw [rad] (R = Rz(y) Ry(p) Rx(r))."""
+
+    xyz: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """The robot: URDF, contact frame C (URDF frame + tool offset), base, IK seed."""
+
+    urdf: Path
+    frame: str
+    location: Location
+    tool: Transform = Transform()
+    base: Transform = Transform()
+    seed: tuple[float, ...] | None = None
+    damping: tuple[float, ...] | None = None  # joint viscous damping D [N·m·s/rad]
+    effort_limit: tuple[float, ...] | None = None  # overrides of the URDF limits
+    velocity_limit: tuple[float, ...] | None = None
+    position_lower: tuple[float, ...] | None = None
+    position_upper: tuple[float, ...] | None = None
+    field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class CoordinateSpec:
+    """One environment coordinate s_i, its initial value and rate."""
+
+    name: str
+    initial: Expr
+    velocity: Expr
+    location: Location
+
+
+@dataclass(frozen=True)
+class Rotation:
+    """One elementary rotation of Γ(s)'s orientation: axis 'x' | 'y' | 'z' by an angle."""
+
+    axis: str
+    angle: Expr
+
+
+@dataclass(frozen=True)
+class PoseSpec:
+    """Γ(s): position (three expressions) and rotation R = R₁R₂… (SPEC §2)."""
+
+    position: tuple[Expr, Expr, Expr]
+    rotation: tuple[Rotation, ...]
+    location: Location
+
+
+@dataclass(frozen=True)
+class LagrangianSpec:
+    """K_E(s_D, ṡ_D), P_E(s_D), R_E(s_D, ṡ_D) and extra generalized forces by coordinate."""
+
+    kinetic: Expr
+    potential: Expr
+    dissipation: Expr
+    force: dict[str, Expr]  # dynamic coordinate name -> extra generalized force
+    location: Location
+
+
+@dataclass(frozen=True)
+class EnvironmentSpec:
+    """The environment's parameterization s = (s_K, s_D), Γ(s), dynamics and force bases."""
+
+    kinematic: tuple[CoordinateSpec, ...]
+    dynamic: tuple[CoordinateSpec, ...]
+    pose: PoseSpec
+    lagrangian: LagrangianSpec | None  # None iff d = 0
+    reaction: dict[str, tuple[Expr, ...]] | None  # named columns of Y_R (6 expressions)
+    active: dict[str, tuple[Expr, ...]] | None  # named columns of Y_A
+    weight_linear: Expr | None  # W = diag(w_lin I₃, w_ang I₃)
+    weight_angular: Expr | None
+    location: Location
+
+
+@dataclass(frozen=True)
+class ProfileSpec:
+    """A desired profile of one coordinate or force component (SPEC §6).
+
+    Either waypoints (shaped by ruckig with the limits, optional times from the start) or a
+    table of samples (t, value) given inline or in a CSV file.
+    """
+
+    name: str
+    location: Location
+    waypoints: tuple[Expr, ...] | None = None
+    times: tuple[float, ...] | None = None
+    max_velocity: float | None = None
+    max_acceleration: float | None = None
+    max_jerk: float | None = None
+    samples: tuple[tuple[float, float], ...] | None = None
+    csv: Path | None = None
+    field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
+class RedundancySpec:
+    """How (JB⁻¹)* is chosen (SPEC §7)."""
+
+    objective: str = "min_torque"  # min_torque | min_acceleration | posture
+    posture: tuple[float, ...] | None = None
+    posture_kp: float = 50.0
+    posture_kd: float = 10.0
+    location: Location | None = None
+
+
+@dataclass(frozen=True)
+class TaskSection:
+    """The desired (s, λ) profiles and how the task is executed."""
+
+    rate: float
+    duration: float | None
+    motion: dict[str, ProfileSpec]
+    force: dict[str, ProfileSpec]
+    redundancy: RedundancySpec
+    kp: float
+    kd: float
+    location: Location
+
+
+@dataclass(frozen=True)
+class ConstraintSpec:
+    """A user contact constraint, an expression that must hold (``>= 0``) at every sample."""
+
+    name: str
+    expression: Expr
+    location: Location
+
+
+@dataclass(frozen=True)
+class ChecksSpec:
+    """Which checks run and their tolerances (overrides of the defaults by check name)."""
+
+    tolerances: dict[str, float]
+    tolerance_locations: dict[str, Location]
+    torque_limits: bool
+    constraints: tuple[ConstraintSpec, ...]
+
+
+@dataclass(frozen=True)
+class Task:
+    """A whole task file, typed."""
+
+    path: Path
+    name: str
+    description: str
+    parameters: dict[str, float]
+    parameter_locations: dict[str, Location]
+    robot: RobotSpec
+    environment: EnvironmentSpec
+    task: TaskSection
+    checks: ChecksSpec
+    source: str  # the file's text, attached to outputs
