@@ -56,6 +56,16 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("sigma_min_JtYR", "min", 1e-6, "", "σ_min(JᵀY_R): no jamming (Remark 7)"),
     _d("cond_Q", "max", 1e8, "", "condition number of Q (24b)"),
     _d("constraint", "min", -1e-9, "", "user contact constraint margin (≥ 0 satisfied)"),
+    _d("qp_solved", "min", 1.0, "", "the torque QP solved (1) or not (0), with its status"),
+    _d("qp_equality_residual", "max", 1e-8, "m/s²", "‖J B⁻¹ u − rhs‖ of (33)/(39)"),
+    _d("torque_limit_ratio", "max", 1.0, "", "max |u_i| / effort limit_i"),
+    _d("velocity_limit_ratio", "max", 1.0, "", "max |q̇_i| / velocity limit_i"),
+    _d("s_tracking", "max", 1e-6, "m or rad", "max |s − s_des| over motion-driven coordinates"),
+    _d("lambda_tracking", "max", 1e-6, "", "max |λ − λ_des| / max(1, max |λ_des|) of driven λ"),
+    _d("energy_balance_robot", "max", 1e-6, "",
+       "|∫uᵀq̇ − ΔE_robot − ∫q̇ᵀDq̇ − ∫vᵀF| / ∫|vᵀF| + ∫|uᵀq̇| (SPEC §10)"),
+    _d("energy_balance_environment", "max", 1e-6, "",
+       "|∫vᵀF − Δ(K_E + P_E) − ∫ṡ_Dᵀ(∂R_E/∂ṡ_D − extra)| / ∫|vᵀF| (SPEC §10)"),
 ])
 
 
@@ -70,6 +80,7 @@ class CheckResult:
     passed: bool
     time: float | None  # time of the worst value [s] (None: not time-dependent)
     detail: str = ""
+    first_failure: float | None = None  # first time the tolerance was violated [s]
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready (non-finite values as strings)."""
@@ -77,7 +88,7 @@ class CheckResult:
             return x if x is None or math.isfinite(x) else str(x)
         return {"name": self.name, "bound": self.bound, "value": num(self.value),
                 "tolerance": self.tolerance, "passed": self.passed, "time": num(self.time),
-                "detail": self.detail}
+                "first_failure": num(self.first_failure), "detail": self.detail}
 
 
 def check_tolerances(
@@ -100,9 +111,14 @@ class CheckTracker:
     def __init__(self, tolerances: Mapping[str, float]) -> None:
         self.tolerances = dict(tolerances)
         self._worst: dict[str, tuple[float, float | None, str]] = {}
+        self._first_failure: dict[str, tuple[float | None, str]] = {}
 
     def _bound(self, name: str) -> str:
         return CATALOGUE[name.split(".")[0]].bound
+
+    def _fails(self, name: str, value: float) -> bool:
+        tol = self.tolerances[name]
+        return math.isnan(value) or (value > tol if self._bound(name) == "max" else value < tol)
 
     def update(self, name: str, value: float, t: float | None = None, detail: str = "") -> None:
         """Record ``value`` of check ``name`` at time ``t``; NaN counts as worst."""
@@ -113,14 +129,17 @@ class CheckTracker:
             worse = False
         if worse:
             self._worst[name] = (float(value), t, detail)
+        if name not in self._first_failure and self._fails(name, value):
+            self._first_failure[name] = (t, detail)
 
     def results(self) -> list[CheckResult]:
         """Every recorded check with pass/fail, in the order first recorded."""
         out = []
         for name, (value, t, detail) in self._worst.items():
-            tol = self.tolerances[name]
-            bound = self._bound(name)
-            ok = (value <= tol) if bound == "max" else (value >= tol)
-            out.append(CheckResult(name, bound, value, tol, bool(ok and not math.isnan(value)),
-                                   t, detail))
+            first, first_detail = self._first_failure.get(name, (None, ""))
+            if first is not None and first_detail and first_detail != detail:
+                detail = "; ".join(x for x in (detail, f"first at t = {first:.3f} s: "
+                                                        f"{first_detail}") if x)
+            out.append(CheckResult(name, self._bound(name), value, self.tolerances[name],
+                                   name not in self._first_failure, t, detail, first))
         return out

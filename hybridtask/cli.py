@@ -20,7 +20,9 @@ from rich.markup import escape
 from rich.table import Table
 
 from hybridtask import __version__
+from hybridtask.compiler import CompileResult, compile_task
 from hybridtask.errors import HybridTaskError, TaskFileError
+from hybridtask.log import summarize_log
 from hybridtask.validate_task import ValidationReport, validate_task
 
 __all__ = ["app", "main"]
@@ -143,6 +145,103 @@ def validate(
     else:
         render_validation(report)
     raise typer.Exit(0 if report.passed else 1)
+
+
+class _Progress:
+    """A rich progress bar on stderr (stdout stays clean for --json)."""
+
+    def __init__(self, description: str, enabled: bool) -> None:
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.enabled = enabled
+        self._bar = Progress(TextColumn(description), BarColumn(), TextColumn("{task.completed}/"
+                             "{task.total} samples"), TimeRemainingColumn(), console=_err(),
+                             transient=True, disable=not enabled)
+        self._task = self._bar.add_task(description, total=None)
+
+    def __enter__(self) -> _Progress:
+        self._bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._bar.__exit__(None, None, None)
+
+    def __call__(self, done: int, total: int) -> None:
+        if done % 50 == 0 or done == total:
+            self._bar.update(self._task, completed=done, total=total)
+
+
+def render_compile(result: CompileResult) -> None:
+    """The human summary of ``compile``."""
+    out = _out()
+    out.print(f"[bold]{result.task}[/]: {result.samples} samples, {result.duration:g} s at "
+              f"{result.rate:g} Hz, compiled in {result.elapsed:.2f} s "
+              f"({result.samples / max(result.elapsed, 1e-9):.0f} samples/s)")
+    if result.output:
+        out.print(f"torques, states, wrenches and checks written to {escape(result.output)}")
+    table = Table(title="peak torques", title_justify="left")
+    for col in ("joint", "peak |u| [N·m]", "at t [s]", "limit [N·m]", "of limit"):
+        table.add_column(col, justify="left" if col == "joint" else "right")
+    for name, peak, t, lim in zip(result.joint_names, result.peak_torque,
+                                  result.peak_torque_time, result.effort_limit, strict=True):
+        ratio = peak / lim
+        style = "bold red" if ratio > 1 else ""
+        table.add_row(name, f"{peak:.3f}", f"{t:.3f}", f"{lim:g}",
+                      f"[{style}]{100 * ratio:.1f} %[/]" if style else f"{100 * ratio:.1f} %")
+    out.print(table)
+    render_checks(out, result.checks)
+    out.print("[green]all checks pass[/]" if result.passed else "[bold red]checks failed[/]")
+
+
+@app.command(name="compile")
+def compile_cmd(
+    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="The MCAP file to write "
+                                                "(default: the task's name + .mcap beside it).")
+                      ] = None,
+    rate: Annotated[float | None, typer.Option("--rate", help="Sample rate [Hz] (default: "
+                                               "the task's).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP."""
+    out = output if output is not None else file.with_suffix(".mcap")
+    with _Progress("compiling", enabled=not json_out) as progress:
+        result = _run(lambda: compile_task(file, out, rate=rate, progress=progress))
+    if json_out:
+        print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
+    else:
+        render_compile(result)
+    raise typer.Exit(0 if result.passed else 1)
+
+
+@app.command()
+def inspect(
+    file: Annotated[Path, typer.Argument(help="An MCAP file written by hybridtask.")],
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Summarize an MCAP log: topics, samples, attachments, checks (CRCs validated)."""
+    summary = _run(lambda: summarize_log(file))
+    if json_out:
+        print(json.dumps(summary, indent=2, allow_nan=False, default=str))
+        return
+    out = _out()
+    out.print(f"[bold]{escape(str(file))}[/]  ({summary.get('library', '')})")
+    out.print(f"duration {summary.get('duration', 0):.3f} s")
+    table = Table(title="topics", title_justify="left")
+    table.add_column("topic")
+    table.add_column("messages", justify="right")
+    table.add_column("schema")
+    for topic, info in summary.get("topics", {}).items():
+        table.add_row(topic, str(info.get("messages", "")), str(info.get("schema", "")))
+    out.print(table)
+    attachments = summary.get("attachments", {})
+    if attachments:
+        out.print("attachments: " + ", ".join(escape(str(a)) for a in attachments))
+    checks = summary.get("checks", {})
+    if checks:
+        failed = [k for k, v in checks.items() if v != "pass"]
+        out.print("checks: " + ("[green]all pass[/]" if not failed else
+                                "[bold red]failed: " + ", ".join(failed) + "[/]"))
 
 
 def main() -> None:

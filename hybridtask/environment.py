@@ -24,7 +24,13 @@ from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
 
-__all__ = ["EnvironmentModel", "EnvironmentTerms", "elementary_rotation"]
+__all__ = [
+    "EnvironmentEnergy",
+    "EnvironmentModel",
+    "EnvironmentTerms",
+    "SymbolicTerms",
+    "elementary_rotation",
+]
 
 
 class EnvironmentTerms(NamedTuple):
@@ -38,6 +44,23 @@ class EnvironmentTerms(NamedTuple):
     n_E: NDArray[np.float64]  # d, c_E + ∂P_E/∂s_D + ∂R_E/∂ṡ_D − extra (14b)
     position: NDArray[np.float64]  # 3, Γ(s)'s position [m]
     rotation: NDArray[np.float64]  # 3×3, Γ(s)'s rotation
+
+
+_VECTORS = (1, 5, 6)  # fields of EnvironmentTerms that are vectors: Ṫṡ, n_E, position
+
+
+class SymbolicTerms(NamedTuple):
+    """The environment's terms as CasADi expressions of (s, ṡ) (for compiled kernels)."""
+
+    T: ca.SX
+    Tdot_sdot: ca.SX
+    Y_R: ca.SX
+    Y_A: ca.SX
+    B_E: ca.SX
+    n_E: ca.SX
+    position: ca.SX
+    rotation: ca.SX
+    dissipated_power: ca.SX
 
 
 class EnvironmentEnergy(NamedTuple):
@@ -66,8 +89,26 @@ def _vee(omega_hat: ca.SX) -> ca.SX:
     return ca.vertcat(skew[2, 1], skew[0, 2], skew[1, 0])
 
 
-def _vec(x: ArrayLike) -> NDArray[np.float64]:
-    return np.asarray(x, dtype=np.float64)
+class _BufferedFunction:
+    """A CasADi function of one dense input evaluated in place on numpy buffers.
+
+    CasADi's own numpy conversion costs ~20 µs a call; its buffer interface ~1 µs.
+    Not re-entrant: one evaluation at a time per instance.
+    """
+
+    def __init__(self, fn: ca.Function) -> None:
+        self._arg = np.zeros(fn.nnz_in(0))
+        self._res = np.zeros(fn.nnz_out(0))
+        self._buffer, self._eval = fn.buffer()
+        self._buffer.set_arg(0, memoryview(self._arg))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
+        self._buffer.set_res(0, memoryview(self._res))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
+        self._split = len(self._arg) // 2
+
+    def __call__(self, s: ArrayLike, sdot: ArrayLike) -> NDArray[np.float64]:
+        self._arg[: self._split] = s
+        self._arg[self._split :] = sdot
+        self._eval()
+        return self._res.copy()  # callers slice views of this copy
 
 
 def _column(exprs: tuple[Expr, ...], symbols: Mapping[str, ca.SX]) -> ca.SX:
@@ -111,12 +152,15 @@ class EnvironmentModel:
         outputs = [self._T, self._Tdot_sdot, self._Y_R, self._Y_A, self._B_E, self._n_E,
                    self._position, self._rotation]
         self._shapes = [o.shape for o in outputs]
-        flat = ca.vertcat(*[ca.vec(o) for o in outputs])
-        self._terms_fn = ca.Function("environment_terms", [self._s, self._sd], [flat])
+        flat = ca.densify(ca.vertcat(*[ca.vec(o) for o in outputs]))
+        x = ca.vertcat(self._s, self._sd)
+        self._terms_fn = ca.Function("environment_terms", [x], [flat])
         self._energy_fn = ca.Function(
-            "environment_energy", [self._s, self._sd],
-            [ca.vertcat(self._K_E, self._P_E, self._dissipated_power)],
+            "environment_energy", [x],
+            [ca.densify(ca.vertcat(self._K_E, self._P_E, self._dissipated_power))],
         )
+        self._terms_eval = _BufferedFunction(self._terms_fn)
+        self._energy_eval = _BufferedFunction(self._energy_fn)
 
     # -- construction -------------------------------------------------------------------------
 
@@ -230,25 +274,26 @@ class EnvironmentModel:
 
     def terms(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentTerms:
         """T, Ṫṡ, Y_R, Y_A, B_E, n_E and Γ(s) at (s, ṡ) (5)–(6), (8), (14b), (16)."""
-        flat = self._terms_fn(_vec(s), _vec(sdot)).full().ravel()
+        flat = self._terms_eval(s, sdot)
         if not np.all(np.isfinite(flat)):
             raise NumericalError("environment terms", f"not finite at s = {np.asarray(s)}")
         out = []
         i = 0
-        for rows, cols in self._shapes:
-            out.append(flat[i:i + rows * cols].reshape((rows, cols), order="F"))
+        for j, (rows, cols) in enumerate(self._shapes):
+            block = flat[i:i + rows * cols]
+            out.append(block if j in _VECTORS else block.reshape((rows, cols), order="F"))
             i += rows * cols
-        return EnvironmentTerms(out[0], out[1].ravel(), out[2], out[3], out[4], out[5].ravel(),
-                                out[6].ravel(), out[7])
+        return EnvironmentTerms(*out)
 
     def energy(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentEnergy:
         """K_E, P_E [J] and the power dissipated by R_E and extra forces [W] (10b)."""
-        k, p, w = self._energy_fn(_vec(s), _vec(sdot)).full().ravel()
+        k, p, w = self._energy_eval(s, sdot)
         return EnvironmentEnergy(float(k), float(p), float(w))
 
-    def function(self, expressions: list[ca.SX], name: str) -> ca.Function:
-        """A CasADi function of (s, ṡ, extra symbols) for expressions built on :attr:`symbols`."""
-        return ca.Function(name, [self._s, self._sd], expressions)
+    def symbolic_terms(self) -> SymbolicTerms:
+        """The expressions behind :meth:`terms`, in the symbols :attr:`s_symbol`, ṡ."""
+        return SymbolicTerms(self._T, self._Tdot_sdot, self._Y_R, self._Y_A, self._B_E,
+                             self._n_E, self._position, self._rotation, self._dissipated_power)
 
     @property
     def symbols(self) -> dict[str, ca.SX]:

@@ -64,6 +64,7 @@ class ReferenceSample(NamedTuple):
     lambda_A: Array  # from the profile (force mode) or from (36) (motion mode)
     lambda_R: Array
     lambda_A_profile: Array  # the force profile where given (NaN where not)
+    sddot_hold: Array  # (ṡ(t + h) − ṡ(t)) / h: the acceleration to hold over [t, t + h]
 
 
 def task_profiles(task: Task, env: EnvironmentModel) -> TaskProfiles:
@@ -130,8 +131,13 @@ def solve_environment_mix(
 
 def reference_trajectory(
     profiles: TaskProfiles, env: EnvironmentModel, *, rate: float | None = None,
+    forces: bool = True,
 ) -> Iterator[ReferenceSample]:
-    """The desired trajectory at every sample; force-driven s_D integrated by RK4."""
+    """The desired trajectory at every sample; force-driven s_D integrated by RK4.
+
+    With ``forces=False`` and no force-driven coordinate, λ_A of motion-driven coordinates
+    (36) is not computed (NaN): the environment is then not evaluated at all.
+    """
     rate = profiles.rate if rate is None else rate
     h = 1.0 / rate
     n = round(profiles.duration * rate) + 1
@@ -141,32 +147,48 @@ def reference_trajectory(
     s = env.s0.copy()
     sd = env.sdot0.copy()
 
+    evaluate = forces or bool(free.any())
+    motion_names = [(i, profiles.motion[name]) for i, name in enumerate(env.names)
+                    if name in profiles.motion]
+
     def prescribed(t: float) -> tuple[Array, Array, Array, Array, Array]:
         ps, pv, pa = np.zeros(env.e), np.zeros(env.e), np.zeros(env.e)
-        for i, name in enumerate(env.names):
-            if name in profiles.motion:
-                x = profiles.motion[name].at(t)
-                ps[i], pv[i], pa[i] = x.value, x.rate, x.acceleration
+        for i, profile in motion_names:
+            x = profile.at(t)
+            ps[i], pv[i], pa[i] = x.value, x.rate, x.acceleration
         lam_A = np.array([profiles.force[a].at(t).value if a in profiles.force else np.nan
                           for a in env.active_names])
         lam_R = np.array([profiles.force[r].at(t).value for r in env.reaction_names])
         return ps, pv, pa, lam_A, lam_R
 
+    def velocities(t: float) -> Array:
+        v = np.zeros(env.e)
+        for i, profile in motion_names:
+            v[i] = profile.at(t).rate
+        return v
+
     def accelerations(t: float, s_free: Array, sd_free: Array) -> tuple[Array, ...]:
         ps, pv, pa, lam_A, lam_R = prescribed(t)
         ss, ssd = ps.copy(), pv.copy()
         ss[free], ssd[free] = s_free, sd_free
+        if not evaluate:
+            return ss, ssd, pa, np.full(env.d, np.nan), lam_R, lam_A
         terms = env.terms(ss, ssd)
         lam, acc_D = solve_environment_mix(terms, k, M, pa[k:], np.nan_to_num(lam_A))
         acc = pa.copy()
         acc[k:] = acc_D
         return ss, ssd, acc, lam, lam_R, lam_A
 
+    # With the torque held over [t, t + h] (zero-order hold), the acceleration to command is
+    # the interval's mean (ṡ(t + h) − ṡ(t)) / h, not s̈(t): commanding s̈(t) lags by h/2 and
+    # costs a tracking error ~ jerk·h / (2 kp).
     for i in range(n):
         t = i * h
         ss, ssd, acc, lam, lam_R, lam_A = accelerations(t, s[free], sd[free])
         s, sd = ss, ssd
-        yield ReferenceSample(t, s.copy(), sd.copy(), acc, lam, lam_R, lam_A)
+        hold = acc.copy()
+        hold[~free] = (velocities(t + h)[~free] - ssd[~free]) / h
+        yield ReferenceSample(t, s.copy(), sd.copy(), acc, lam, lam_R, lam_A, hold)
         if free.any():  # RK4 on the force-driven coordinates
             x0, v0 = s[free], sd[free]
             a1 = acc[free]

@@ -168,6 +168,7 @@ class RobotModel:
             tool=spec.tool,
             base=spec.base,
             damping=spec.damping,
+            armature=spec.armature,
             effort_limit=spec.effort_limit,
             velocity_limit=spec.velocity_limit,
             position_lower=spec.position_lower,
@@ -184,6 +185,7 @@ class RobotModel:
         tool: Transform = _IDENTITY,
         base: Transform = _IDENTITY,
         damping: ArrayLike | float | None = None,
+        armature: ArrayLike | float | None = None,
         effort_limit: ArrayLike | None = None,
         velocity_limit: ArrayLike | None = None,
         position_lower: ArrayLike | None = None,
@@ -198,6 +200,8 @@ class RobotModel:
             tool: fixed offset of C from ``frame`` [m, rad].
             base: placement of the robot's root in W [m, rad].
             damping: joint viscous damping D, one number or n [N·m·s/rad]; default: URDF's.
+            armature: reflected rotor inertia added to B's diagonal, one number or n [kg·m²];
+                default 0 (URDF has no such field).
             effort_limit: overrides of the URDF's effort limits, n [N·m, N].
             velocity_limit: overrides of the URDF's velocity limits, n [rad/s, m/s].
             position_lower: overrides of the URDF's lower position limits, n [rad, m].
@@ -210,6 +214,7 @@ class RobotModel:
             tool=tool,
             base=base,
             damping=damping,
+            armature=armature,
             effort_limit=effort_limit,
             velocity_limit=velocity_limit,
             position_lower=position_lower,
@@ -227,6 +232,7 @@ class RobotModel:
         tool: Transform,
         base: Transform,
         damping: ArrayLike | float | None,
+        armature: ArrayLike | float | None,
         effort_limit: ArrayLike | None,
         velocity_limit: ArrayLike | None,
         position_lower: ArrayLike | None,
@@ -293,7 +299,7 @@ class RobotModel:
             if value is None:
                 return np.array(default, dtype=np.float64)
             array = np.asarray(value, dtype=np.float64)
-            if name == "damping" and (array.ndim == 0 or array.shape == (1,)):
+            if name in ("damping", "armature") and (array.ndim == 0 or array.shape == (1,)):
                 array = np.full(n, float(array.reshape(-1)[0]))
             if array.shape != (n,):
                 raise RobotModelError(
@@ -310,17 +316,19 @@ class RobotModel:
         velocity = vector("velocity_limit", velocity_limit, model.velocityLimit)
         effort = vector("effort_limit", effort_limit, model.effortLimit)
         damp = vector("damping", damping, model.damping)
+        arm = vector("armature", armature, model.armature)
         for name, array in (("velocity_limit", velocity), ("effort_limit", effort)):
             bad = [joint_names[i] for i in np.flatnonzero(~(array > 0.0))]
             if bad:
                 raise RobotModelError(
                     where(name), f"{name} must be positive; not so for joints {', '.join(bad)}"
                 )
-        bad = [joint_names[i] for i in np.flatnonzero(damp < 0.0)]
-        if bad:
-            raise RobotModelError(
-                where("damping"), f"damping must be >= 0; not so for joints {', '.join(bad)}"
-            )
+        for name, array in (("damping", damp), ("armature", arm)):
+            bad = [joint_names[i] for i in np.flatnonzero(array < 0.0)]
+            if bad:
+                raise RobotModelError(
+                    where(name), f"{name} must be >= 0; not so for joints {', '.join(bad)}"
+                )
         bad = [joint_names[i] for i in np.flatnonzero(~(lower <= upper))]
         if bad:
             raise RobotModelError(
@@ -332,6 +340,7 @@ class RobotModel:
         model.velocityLimit = velocity.copy()
         model.effortLimit = effort.copy()
         model.damping = damp.copy()  # bookkeeping only: Pinocchio's algorithms ignore it
+        model.armature = arm.copy()  # CRBA adds it to the mass matrix's diagonal
 
         mid = np.where(
             np.isfinite(lower) & np.isfinite(upper),
@@ -516,6 +525,40 @@ class RobotModel:
             raise ValueError(f"v must have shape (6,), got {v.shape}")
         qdot, *_ = np.linalg.lstsq(self.jacobian(q), v, rcond=None)
         return np.asarray(qdot, dtype=np.float64)
+
+    def link_placements(self, q: ArrayLike) -> dict[str, pin.SE3]:
+        """Placement in W of every link (body frame) and of C, by name, at q [rad, m]."""
+        q = self._vec(q, "q")
+        model, data = self._model, self._data
+        pin.framesForwardKinematics(model, data, q)
+        out = {}
+        for i, frame in enumerate(model.frames):
+            if frame.type == pin.FrameType.BODY or i == self._frame_id:
+                out[frame.name] = data.oMf[i].copy()
+        return out
+
+    def project_to_pose(
+        self, q: ArrayLike, target: pin.SE3, *, tol: float = 1e-13, max_iter: int = 6
+    ) -> tuple[NDArray[np.float64], float]:
+        """The configuration nearest to q with k(q) = target, by Gauss–Newton (least norm).
+
+        Restores the coupling (11) after an integration step moved q slightly off it.
+        Returns (q, residual ‖log₆(k(q)⁻¹ target)‖).
+        """
+        model, data, fid = self._model, self._data, self._frame_id
+        q = self._vec(q, "q").copy()
+        error, error_pose = self._pose_error(q, target)
+        residual = float(np.linalg.norm(error))
+        for _ in range(max_iter):
+            if residual <= tol:
+                break
+            pin.computeJointJacobians(model, data, q)
+            Je = -pin.Jlog6(error_pose.inverse()) @ pin.getFrameJacobian(model, data, fid, _LOCAL)
+            step, *_ = np.linalg.lstsq(Je, -error, rcond=None)
+            q += step
+            error, error_pose = self._pose_error(q, target)
+            residual = float(np.linalg.norm(error))
+        return q, residual
 
     def clip(self, q: ArrayLike) -> NDArray[np.float64]:
         """q clipped into [lower, upper] [rad, m]."""

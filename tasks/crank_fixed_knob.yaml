@@ -23,6 +23,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.05], rpy: [0, -1.5707963267948966, 0]}
   seed: [-1.155, -2.148, -1.499, 0.506, 0.416, -1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic: {}
   dynamic:

@@ -20,6 +20,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.05], rpy: [0, 0, 0]}
   seed: [0.096, -1.44, 1.74, -0.3, -1.667, 1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic: {}
   dynamic:

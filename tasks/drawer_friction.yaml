@@ -19,6 +19,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.05], rpy: [0, 0, 0]}
   seed: [-2.742, -2.181, -1.764, 0.804, -1.171, -1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic: {}
   dynamic:

@@ -22,6 +22,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.05], rpy: [0, 0, 0]}
   seed: [-0.351, -1.782, 1.936, -0.154, -1.219, 1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic: {}
   dynamic:

@@ -18,6 +18,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.02], rpy: [3.141592653589793, 0, 0]}   # C's z = face normal, out of the face
   seed: [1.361, -1.129, 1.963, -3.179, 1.423, 2.992]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic:
     s_K1: {initial: 0.0}     # along x on the face [m]

@@ -14,6 +14,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.03], rpy: [3.141592653589793, 0, 0]}   # C's z = table normal (up)
   seed: [0.089, -1.328, 2.158, -2.401, 1.571, 1.66]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic:
     x: {initial: "x_0"}

@@ -17,6 +17,7 @@ robot:
   frame: tool0
   tool: {xyz: [0, 0, 0.05], rpy: [0, -1.5707963267948966, 0]}
   seed: [-1.14, -2.108, -1.567, 0.533, 0.431, -1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
 environment:
   kinematic:
     s_K: {initial: 0.0}

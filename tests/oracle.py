@@ -154,6 +154,7 @@ class CrankOracle:
         params: CrankParameters,
         *,
         free_knob: bool,
+        armature: float | list[float] = 0.0,
     ) -> None:
         self.params = params
         self.free_knob = free_knob
@@ -174,6 +175,8 @@ class CrankOracle:
         self.robot_data = robot.createData()
         self.n = robot.nv
         self.D = np.array(robot.damping, dtype=float)  # URDF <dynamics damping>
+        robot.armature = np.broadcast_to(np.asarray(armature, dtype=float), (robot.nv,)).copy()
+        self.robot_data = robot.createData()
         self.effort = np.array(robot.effortLimit, dtype=float)
         self.lower = np.array(robot.lowerPositionLimit, dtype=float)
         self.upper = np.array(robot.upperPositionLimit, dtype=float)
@@ -219,7 +222,8 @@ class CrankOracle:
         if rob.get("base"):
             raise NotImplementedError("the oracle assumes the robot base at W's origin")
         free = bool(doc["environment"].get("kinematic"))
-        return cls(path.parent / rob["urdf"], rob["frame"], tool, params, free_knob=free)
+        return cls(path.parent / rob["urdf"], rob["frame"], tool, params, free_knob=free,
+                   armature=rob.get("armature", 0.0))
 
     # ------------------------------------------------------------------ coordinates
 

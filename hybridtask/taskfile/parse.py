@@ -37,7 +37,7 @@ __all__ = ["MAX_COORDINATES", "load_task", "parse_document"]
 
 MAX_COORDINATES = 6
 _DEFAULT_RATE = 1000.0
-_DEFAULT_KP, _DEFAULT_KD = 400.0, 40.0
+_DEFAULT_KP, _DEFAULT_KD = 2500.0, 100.0
 _LIMITS = {
     "effort": "effort_limit",
     "velocity": "velocity_limit",
@@ -146,6 +146,7 @@ class _Parser:
             "base": "base",
             "seed": "seed",
             "damping": "damping",
+            "armature": "armature",
             "limits": "limits",
         }
         limits = data.get("limits", {})
@@ -161,6 +162,7 @@ class _Parser:
             base=self.transform(data.get("base")),
             seed=self.floats(data.get("seed")),
             damping=self.floats(data.get("damping")),
+            armature=self.floats(data.get("armature")),
             effort_limit=self.floats(limits.get("effort")),
             velocity_limit=self.floats(limits.get("velocity")),
             position_lower=self.floats(limits.get("lower")),

@@ -64,6 +64,7 @@ class RobotSpec:
     base: Transform = Transform()
     seed: tuple[float, ...] | None = None
     damping: tuple[float, ...] | None = None  # joint viscous damping D [N·m·s/rad]
+    armature: tuple[float, ...] | None = None  # reflected rotor inertia [kg·m²]
     effort_limit: tuple[float, ...] | None = None  # overrides of the URDF limits
     velocity_limit: tuple[float, ...] | None = None
     position_lower: tuple[float, ...] | None = None

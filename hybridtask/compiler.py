@@ -1,0 +1,379 @@
+"""``compile``: the task's joint-torque trajectory by the paper's inverse dynamics (SPEC §8).
+
+Compile is the ideal closed loop on the task's own model: at each sample the hybrid law
+(:mod:`hybridtask.hybrid_control`) computes u from the reference and the state, u is held
+over the sample while the coupled dynamics are integrated, and the coupling k(q) = Γ(s),
+Jq̇ = Tṡ is restored. Every sample is checked and streamed to the MCAP log, so memory does
+not grow with the task's duration.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.constraints import ContactConstraints
+from hybridtask.coupled import ForwardDynamics
+from hybridtask.errors import TaskFileError
+from hybridtask.hybrid_control import ControlOutput
+from hybridtask.integration import State, Work, kernel_evaluator, project, zoh_step
+from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
+from hybridtask.kernels import ControlKernelOutput, CoupledKernels
+from hybridtask.log import McapLogWriter
+from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.robot import RobotModel, RobotTerms
+from hybridtask.system import ContactSystem, build_system
+from hybridtask.taskfile import load_task
+from hybridtask.taskfile.spec import Task
+
+__all__ = ["CompileResult", "CompiledSample", "compile_samples", "compile_task"]
+
+Array = NDArray[np.float64]
+Progress = Callable[[int, int], None]
+
+
+class CompiledSample(NamedTuple):
+    """One sample of the compiled trajectory: the state, the torques and what they cause."""
+
+    t: float
+    state: State
+    reference: ReferenceSample
+    control: ControlOutput
+    dynamics: ForwardDynamics  # q̈, s̈, λ, F at this sample under u
+    checks: dict[str, float]
+    work: Work | None  # over the step that follows (None at the last sample)
+
+
+@dataclass(frozen=True)
+class CompileResult:
+    """What ``hybridtask compile`` produced; ``passed`` iff every check passed."""
+
+    task: str
+    output: str | None
+    samples: int
+    duration: float  # [s]
+    rate: float  # [Hz]
+    joint_names: tuple[str, ...]
+    peak_torque: Array  # max |u_i| over the task [N·m]
+    peak_torque_time: Array  # [s]
+    effort_limit: Array
+    checks: list[CheckResult]
+    elapsed: float  # wall time [s]
+    summary: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        """True iff every check passed."""
+        return all(c.passed for c in self.checks)
+
+    def to_dict(self) -> dict[str, object]:
+        """JSON-ready result."""
+        return {
+            "task": self.task, "output": self.output, "passed": self.passed,
+            "samples": self.samples, "duration": self.duration, "rate": self.rate,
+            "elapsed": self.elapsed, "samples_per_second": self.samples / max(self.elapsed, 1e-9),
+            "joints": [{"name": n, "peak_torque": float(p), "time": float(t), "limit": float(lim)}
+                       for n, p, t, lim in zip(self.joint_names, self.peak_torque,
+                                               self.peak_torque_time, self.effort_limit,
+                                               strict=True)],
+            "checks": [c.to_dict() for c in self.checks],
+        }
+
+
+def _posture(task: Task, q0: Array) -> Array:
+    posture = task.task.redundancy.posture
+    return np.asarray(posture, dtype=float) if posture is not None else q0.copy()
+
+
+def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: str = "heun",
+                    objective: str | None = None) -> Iterator[CompiledSample]:
+    """The compiled trajectory, sample by sample (a generator: memory stays flat)."""
+    task = system.task
+    env_model, robot = system.environment, system.robot
+    k = env_model.k
+    init = system.require_initial_state()
+    red = task.task.redundancy
+    objective = objective or red.objective
+    kernels = CoupledKernels(env_model, robot.n, profiles.motion_mask, objective)
+    evaluate = kernel_evaluator(system, kernels)
+    qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
+    posture = _posture(task, init.q)
+    constraints = ContactConstraints(task.checks.constraints, env_model)
+    kp, kd = task.task.kp, task.task.kd
+    h = 1.0 / profiles.rate
+    x = State(init.q, init.qdot, init.s, init.sdot)
+    tracked_s = np.concatenate((np.ones(k, dtype=bool), profiles.motion_mask))
+    force_driven = ~profiles.motion_mask
+    both = [j for j, m in enumerate(profiles.modes) if m == "both"]
+    samples = profiles.samples
+    # Zero-order-hold compensation: with u held over a sample the mean acceleration differs
+    # from the commanded one (the dynamics move under constant torque) by δ ≈ ȧ h / 2; the
+    # loop measures δ on its own model and feeds it forward at the next sample.
+    bias = np.zeros(env_model.e)
+    zeros_n = np.zeros(robot.n)
+    for i, ref in enumerate(reference_trajectory(profiles, env_model, forces=False)):
+        rt = robot.terms(x.q, x.qdot)
+        qdd_ref = (red.posture_kp * (posture - x.q) - red.posture_kd * x.qdot
+                   if objective == "posture" else zeros_n)
+        lam_profile = np.nan_to_num(ref.lambda_A_profile)
+        ctl = kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
+                              lam_profile, ref.lambda_R, qdd_ref)
+        solution = _torques(qp, ctl)
+        first = evaluate_with(kernels, robot, rt, x, solution.u)
+        last = i == samples - 1
+        step = zoh_step(evaluate, x, solution.u, h, method=method, first=first)
+        fd = step.start
+        env = env_model.terms(x.s, x.sdot)
+        checks = {
+            "coupling_residual": system.coupling_residual(rt, env),
+            "velocity_residual": system.velocity_residual(rt, env, x.qdot, x.sdot),
+            "qp_solved": 1.0 if solution.solved else 0.0,
+            "qp_equality_residual": solution.equality_residual,
+            "torque_limit_ratio": float(np.max(np.abs(solution.u) / robot.effort_limit)),
+            "velocity_limit_ratio": float(np.max(np.abs(x.qdot) / robot.velocity_limit)),
+            "joint_limit_margin": float(np.min(np.minimum(x.q - robot.lower, robot.upper - x.q))),
+            "s_tracking": float(np.max(np.abs(x.s - ref.s)[tracked_s], initial=0.0)),
+            "lambda_tracking": float(np.max(np.abs(np.concatenate((
+                (fd.lambda_A - lam_profile)[force_driven], fd.lambda_R - ref.lambda_R))),
+                initial=0.0)),
+        }
+        checks.update(_conditioning(rt.J, ctl.Q, env.Y_R))
+        for j in both:
+            checks["mode_mismatch"] = max(checks.get("mode_mismatch", 0.0),
+                                          abs(fd.lambda_A[j] - ref.lambda_A_profile[j]))
+        for name, margin in zip(constraints.names, constraints.margins(
+                x.s, x.sdot, fd.lambda_A, fd.lambda_R), strict=True):
+            checks[name] = float(margin)
+        control = ControlOutput(solution.u, ctl.lambda_A, ctl.lambda_R, ctl.sddot, ctl.rhs,
+                                ctl.F, solution)
+        yield CompiledSample(ref.t, x, ref, control, fd, checks, None if last else step.work)
+        if not last:
+            mean = (step.state.sdot - x.sdot) / h
+            bias = np.where(tracked_s, ctl.sddot - mean, 0.0)
+            x = project(system, step.state)
+
+
+def evaluate_with(kernels: CoupledKernels, robot: RobotModel, rt: RobotTerms, x: State,
+                  u: Array) -> tuple[ForwardDynamics, tuple[float, float, float, float]]:
+    """The first stage of a step from Pinocchio terms already computed at x."""
+    fd, power = kernels.forward(rt, x.s, x.sdot, u)
+    return fd, (float(u @ x.qdot), float(x.qdot @ (robot.damping * x.qdot)), float(power[0]),
+                float(power[1]))
+
+
+def _torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
+    """The closed form where it is within the limits (it is then the QP's optimum), else OSQP."""
+    u = ctl.u
+    if np.all(np.abs(u) <= qp.u_max * (1 + 1e-12)):
+        residual = float(np.linalg.norm(ctl.A @ u - ctl.rhs))
+        return TorqueSolution(u, "solved_closed_form", True, residual, 0.0, (), 0, u)
+    return qp.solve(ctl.A, ctl.rhs, ctl.W, ctl.u_ref)
+
+
+def _conditioning(J: Array, Q: Array, Y_R: Array) -> dict[str, float]:
+    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming)."""
+    if J.shape == Q.shape:  # one batched SVD for both
+        sv = np.linalg.svd(np.stack((J, Q)), compute_uv=False)
+        sigma_J, sigma_Q = sv[0], sv[1]
+    else:
+        sigma_J = np.linalg.svd(J, compute_uv=False)
+        sigma_Q = np.linalg.svd(Q, compute_uv=False)
+    out = {"sigma_min_J": float(sigma_J[-1]),
+           "cond_Q": float(sigma_Q[0] / sigma_Q[-1]) if sigma_Q[-1] > 0 else math.inf}
+    if Y_R.size:
+        out["sigma_min_JtYR"] = float(np.linalg.svd(J.T @ Y_R, compute_uv=False)[-1])
+    return out
+
+
+class _EnergyAccount:
+    """Accumulates the energy balance of SPEC §10 over the samples."""
+
+    def __init__(self, system: ContactSystem, x0: State) -> None:
+        self.system = system
+        self.E0 = self._energies(x0)
+        self.work = np.zeros(4)
+        self.abs_contact = 0.0
+        self.abs_input = 0.0
+
+    def _energies(self, x: State) -> tuple[float, float]:
+        robot = self.system.robot
+        e = self.system.environment.energy(x.s, x.sdot)
+        return (robot.kinetic_energy(x.q, x.qdot) + robot.potential_energy(x.q),
+                e.kinetic + e.potential)
+
+    def add(self, w: Work) -> None:
+        self.work += np.array(w)
+        self.abs_contact += abs(w.contact)
+        self.abs_input += abs(w.input)
+
+    def residuals(self, x: State) -> tuple[float, float]:
+        """(robot, environment) residuals relative to the work transferred."""
+        E_robot, E_env = self._energies(x)
+        w_in, w_damp, w_contact, w_diss = self.work
+        robot = w_in - (E_robot - self.E0[0]) - w_damp - w_contact
+        env = w_contact - (E_env - self.E0[1]) - w_diss
+        scale_env = max(self.abs_contact, 1e-12)
+        return abs(robot) / max(self.abs_contact + self.abs_input, 1e-12), abs(env) / scale_env
+
+
+def _frames(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
+    out = {}
+    for name, placement in system.robot.link_placements(x.q).items():
+        out[name] = (placement.translation.tolist(),
+                     pin.Quaternion(placement.rotation).coeffs().tolist(), "world")
+    env = system.environment_pose(x.s)
+    out["environment_contact"] = (env.translation.tolist(),
+                                  pin.Quaternion(env.rotation).coeffs().tolist(), "world")
+    return out
+
+
+def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
+                 rate: float | None = None, method: str = "heun", objective: str | None = None,
+                 progress: Progress | None = None) -> CompileResult:
+    """Compile a task file into torques; write the MCAP log to ``output`` if given."""
+    start = time.perf_counter()
+    task = source if isinstance(source, Task) else load_task(Path(source))
+    system = build_system(task)
+    env_model, robot = system.environment, system.robot
+    profiles = task_profiles(task, env_model)
+    if rate is not None:
+        if not rate > 0:
+            raise TaskFileError(None, f"the rate must be positive, got {rate} Hz")
+        profiles = TaskProfiles(profiles.motion, profiles.force, profiles.modes,
+                                profiles.duration, float(rate))
+    tolerances = check_tolerances(task.checks.tolerances, task.checks.tolerance_locations,
+                                  [c.name for c in task.checks.constraints])
+    if not task.checks.torque_limits:
+        tolerances["torque_limit_ratio"] = math.inf
+    tracker = CheckTracker(tolerances)
+    if output is not None:
+        _prepare_folder(Path(output))
+    n = robot.n
+    peak, peak_t = np.zeros(n), np.zeros(n)
+    lam_scale = _force_scale(profiles)
+    energy: _EnergyAccount | None = None
+    writer: McapLogWriter | None = None
+    sample: CompiledSample | None = None
+    try:
+        for i, sample in enumerate(compile_samples(system, profiles, method=method,
+                                                   objective=objective)):
+            if energy is None:
+                energy = _EnergyAccount(system, sample.state)
+            if writer is None and output is not None:
+                writer = _open_log(Path(output), system, sample)
+            t, ctrl = sample.t, sample.control
+            over = np.abs(ctrl.u) > peak
+            peak[over], peak_t[over] = np.abs(ctrl.u)[over], t
+            for name, value in sample.checks.items():
+                tracker.update(name, value if name != "lambda_tracking" else value / lam_scale,
+                               t, _detail(name, sample, system))
+            if sample.work is not None:
+                energy.add(sample.work)
+            if writer is not None:
+                _write(writer, system, sample)
+            if progress is not None:
+                progress(i + 1, profiles.samples)
+        assert energy is not None and sample is not None
+        r_robot, r_env = energy.residuals(sample.state)
+        tracker.update("energy_balance_robot", r_robot, None)
+        if env_model.d:
+            tracker.update("energy_balance_environment", r_env, None)
+        result = CompileResult(
+            task=task.name, output=None if output is None else str(output),
+            samples=profiles.samples, duration=profiles.duration, rate=profiles.rate,
+            joint_names=robot.joint_names, peak_torque=peak, peak_torque_time=peak_t,
+            effort_limit=robot.effort_limit.copy(), checks=tracker.results(),
+            elapsed=time.perf_counter() - start)
+        if writer is not None:
+            writer.close({**result.to_dict(), "input_sha256": _sha256(task.source)})
+        return result
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+
+
+def _prepare_folder(path: Path) -> None:
+    """Create the output's folder (like ``mkdir -p``); an unusable path is an input error."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise TaskFileError(None, f"cannot create the folder of {path}: {e.strerror}") from e
+    if path.is_dir():
+        raise TaskFileError(None, f"the output {path} is a folder; give a file name *.mcap")
+
+
+def _sha256(text: str) -> str:
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _open_log(path: Path, system: ContactSystem, first: CompiledSample) -> McapLogWriter:
+    """The MCAP writer, with channels named after the first sample's checks and desired."""
+    task, env_model, robot = system.task, system.environment, system.robot
+    writer = McapLogWriter(
+        path, joint_names=robot.joint_names, coordinate_names=env_model.names,
+        active_names=env_model.active_names, reaction_names=env_model.reaction_names,
+        check_names=tuple(first.checks), desired_names=tuple(_desired(system, first)),
+        attachments=[(task.path.name, "application/yaml", task.source.encode()),
+                     (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
+    return writer.__enter__()
+
+
+def _force_scale(profiles: TaskProfiles) -> float:
+    """max(1, max |λ_des|) over the force profiles [N or N·m]: the scale of λ tracking."""
+    times = np.linspace(0.0, profiles.duration, min(profiles.samples, 2001))
+    peaks = [float(np.max(np.abs(p.values(times)[:, 0]))) for p in profiles.force.values()]
+    return max([1.0, *peaks])
+
+
+def _detail(name: str, sample: CompiledSample, system: ContactSystem) -> str:
+    """A short explanation of a check's value at a sample (which joint, which status)."""
+    robot = system.robot
+    if name == "torque_limit_ratio":
+        j = int(np.argmax(np.abs(sample.control.u) / robot.effort_limit))
+        return f"joint {robot.joint_names[j]} ({sample.control.u[j]:.4g} N·m)"
+    if name == "velocity_limit_ratio":
+        j = int(np.argmax(np.abs(sample.state.qdot) / robot.velocity_limit))
+        return f"joint {robot.joint_names[j]}"
+    if name == "joint_limit_margin":
+        q = sample.state.q
+        j = int(np.argmin(np.minimum(q - robot.lower, robot.upper - q)))
+        return f"joint {robot.joint_names[j]}"
+    if name == "qp_solved":
+        return sample.control.solution.status
+    if name == "mode_mismatch":
+        return ", ".join(system.environment.names_D)
+    return ""
+
+
+def _desired(system: ContactSystem, sample: CompiledSample) -> dict[str, float]:
+    """The desired values logged on /task/desired: s, ṡ by name, commanded λ by name."""
+    env_model, ref = system.environment, sample.reference
+    desired: dict[str, float] = {}
+    for i, name in enumerate(env_model.names):
+        desired[name] = float(ref.s[i])
+        desired[f"{name}_dot"] = float(ref.sdot[i])
+    for i, name in enumerate(env_model.active_names):
+        desired[name] = float(sample.control.lambda_A[i])
+    for i, name in enumerate(env_model.reaction_names):
+        desired[name] = float(ref.lambda_R[i])
+    return desired
+
+
+def _write(writer: McapLogWriter, system: ContactSystem, sample: CompiledSample) -> None:
+    x, fd = sample.state, sample.dynamics
+    writer.write_sample(
+        sample.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=sample.control.u,
+        frames=_frames(system, x), s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F,
+        lambda_A=fd.lambda_A, lambda_R=fd.lambda_R, desired=_desired(system, sample),
+        checks=sample.checks)

@@ -1,0 +1,191 @@
+"""Compiled kernels of the coupled model: one CasADi function call per evaluation.
+
+:mod:`hybridtask.coupled` and :mod:`hybridtask.hybrid_control` are the readable reference
+implementation in numpy; evaluated per sample they cost ~80 µs in small-array overheads.
+Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
+side of (33), the closed-form weighted least-norm torques of SPEC §7 and the forward
+dynamics (25)–(29) — are built once as CasADi expressions of (B, n, J, J̇q̇, s, ṡ, …) and
+evaluated in place on numpy buffers (~10 µs). Tests assert both agree to 1e-12.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.coupled import ForwardDynamics
+from hybridtask.environment import EnvironmentModel
+from hybridtask.robot import RobotTerms
+
+__all__ = ["ControlKernelOutput", "CoupledKernels"]
+
+Array = NDArray[np.float64]
+
+
+class ControlKernelOutput(NamedTuple):
+    """The hybrid law's commanded quantities and the closed-form torques."""
+
+    u: Array  # closed-form weighted least-norm torques (bounds ignored) [N·m]
+    A: Array  # J B⁻¹ (6×n)
+    rhs: Array  # Q [λ_A; λ_R; s̈_K] − m
+    W: Array  # the objective's weight W_u (n×n)
+    u_ref: Array  # the objective's reference torques
+    lambda_A: Array
+    lambda_R: Array
+    sddot: Array  # commanded (s̈_K, s̈_D)
+    F: Array  # commanded wrench
+    Q: Array  # Q (24b) at the state
+
+
+def _rows(x: ca.SX, rows: range) -> ca.SX:
+    """The rows of a column (an explicit 0×1 when empty: CasADi's x[a:b] of a 1×1 is not)."""
+    return ca.vertcat(*[x[i] for i in rows]) if len(rows) else ca.SX(0, 1)
+
+
+class _Kernel:
+    """A CasADi function of one dense vector, evaluated in place (not re-entrant)."""
+
+    def __init__(self, name: str, inputs: list[ca.SX], outputs: list[ca.SX]) -> None:
+        self.sizes = [int(o.numel()) for o in outputs]
+        self.shapes = [o.shape for o in outputs]  # here every n×1 output is a vector
+        fn = ca.Function(name, [ca.vertcat(*[ca.vec(i) for i in inputs])],
+                         [ca.densify(ca.vertcat(*[ca.vec(o) for o in outputs]))])
+        self.arg = np.zeros(fn.nnz_in(0))
+        self.res = np.zeros(fn.nnz_out(0))
+        self._buffer, self._eval = fn.buffer()
+        self._buffer.set_arg(0, memoryview(self.arg))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
+        self._buffer.set_res(0, memoryview(self.res))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
+        self.function = fn
+
+    def __call__(self, *inputs: ArrayLike) -> list[Array]:
+        np.concatenate([np.ravel(x, order="F") for x in inputs], out=self.arg)
+        self._eval()
+        res = self.res.copy()  # one copy; the blocks below are views of it
+        out, j = [], 0
+        for size, shape in zip(self.sizes, self.shapes, strict=True):
+            block = res[j:j + size]
+            out.append(block.reshape(shape, order="F") if shape[1] > 1 else block)
+            j += size
+        return out
+
+
+class CoupledKernels:
+    """Forward dynamics and the hybrid law for one environment, robot size and mode mix.
+
+    Args:
+        env: the environment model (its symbolic terms are reused).
+        n: number of robot joints.
+        motion_mask: per dynamic coordinate, True where driven by motion.
+        objective: ``min_torque``, ``min_acceleration`` or ``posture`` (SPEC §7).
+    """
+
+    def __init__(self, env: EnvironmentModel, n: int, motion_mask: ArrayLike,
+                 objective: str) -> None:
+        self.env, self.n = env, n
+        k, d, e = env.k, env.d, env.e
+        self.motion_mask = np.asarray(motion_mask, dtype=bool)
+        sym = env.symbolic_terms()
+        s, sd = env.s_symbol, env.sdot_symbol
+        B, nv = ca.SX.sym("B", n, n), ca.SX.sym("n", n)
+        J, Jdq = ca.SX.sym("J", 6, n), ca.SX.sym("Jdq", 6)
+        T, Y_A, Y_R, B_E, n_E = sym.T, sym.Y_A, sym.Y_R, sym.B_E, sym.n_E
+        T_K = ca.horzcat(*[T[:, i] for i in range(k)]) if k else ca.SX(6, 0)
+        T_D = ca.horzcat(*[T[:, i] for i in range(k, e)]) if d else ca.SX(6, 0)
+        robot_in = [B, nv, J, Jdq, s, sd]
+
+        def coupled(extra: ca.SX) -> tuple[ca.SX, ...]:
+            """B⁻¹[Jᵀ n extra], Λ⁻¹ = J B⁻¹ Jᵀ, m (24a), Q (24b), B_E⁻¹."""
+            X = ca.solve(B, ca.horzcat(J.T, nv, extra))
+            BinvJt, Binv_n, Binv_x = X[:, :6], X[:, 6], X[:, 7:]
+            Linv = ca.mtimes(J, BinvJt)
+            BE_inv = ca.solve(B_E, ca.SX.eye(d)) if d else ca.SX(0, 0)
+            TDB = ca.mtimes(T_D, BE_inv)
+            m = Jdq - sym.Tdot_sdot - ca.mtimes(J, Binv_n)
+            if d:
+                m = m + ca.mtimes(TDB, n_E)
+            active = ca.mtimes(ca.mtimes(TDB, T_D.T) + Linv, Y_A) if d else ca.SX(6, 0)
+            Q = ca.horzcat(active, ca.mtimes(Linv, Y_R), T_K)
+            return BinvJt, Binv_n, Binv_x, Linv, m, Q, BE_inv
+
+        def dynamics(u: ca.SX) -> list[ca.SX]:
+            """(26)–(29) under torques u."""
+            BinvJt, Binv_n, Binv_u, _, m, Q, BE_inv = coupled(u)
+            x = ca.solve(Q, m + ca.mtimes(J, Binv_u))
+            lam_A, lam_R, sdd_K = (_rows(x, range(d)), _rows(x, range(d, 6 - k)),
+                                   _rows(x, range(6 - k, 6)))
+            F = ca.mtimes(Y_A, lam_A) + ca.mtimes(Y_R, lam_R)
+            qdd = Binv_u - Binv_n - ca.mtimes(BinvJt, F)
+            sdd_D = ca.mtimes(BE_inv, ca.mtimes(T_D.T, F) - n_E) if d else ca.SX(0, 1)
+            power = ca.vertcat(ca.dot(ca.mtimes(T, sd), F), sym.dissipated_power)
+            return [qdd, ca.vertcat(sdd_K, sdd_D), lam_A, lam_R, F, power]
+
+        u = ca.SX.sym("u", n)
+        self._forward = _Kernel("forward_dynamics", [*robot_in, u], dynamics(u))
+
+        # The hybrid law: commanded s̈ (PD + hold acceleration + bias), profiles of λ.
+        s_ref, sd_ref, sdd_ref = ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym(
+            "sdd_ref", e)
+        gains = ca.SX.sym("gains", 2)  # kp, kd
+        lam_A_in, lam_R_in = ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e)
+        qdd_ref = ca.SX.sym("qdd_ref", n)  # posture objective's joint acceleration reference
+        sdd_cmd = sdd_ref + gains[1] * (sd_ref - sd) + gains[0] * (s_ref - s)
+        sdd_K = _rows(sdd_cmd, range(k))
+        lam_A, sdd_D = self._mix(T_D, Y_A, B_E, n_E, _rows(sdd_cmd, range(k, e)), lam_A_in)
+        sdd_cmd = ca.vertcat(sdd_K, sdd_D)
+        F = ca.mtimes(Y_A, lam_A) + ca.mtimes(Y_R, lam_R_in)
+        BinvJt, _, _, Linv, m, Q, _ = coupled(ca.SX(n, 0))
+        rhs = ca.mtimes(Q, ca.vertcat(lam_A, lam_R_in, sdd_K)) - m
+        A = BinvJt.T
+        if objective == "min_torque":
+            W, u_ref = ca.SX.eye(n), ca.SX.zeros(n)
+            u_cf = ca.mtimes(A.T, ca.solve(ca.mtimes(A, A.T), rhs))
+        else:  # W = B⁻¹: then W⁻¹Aᵀ = Jᵀ and A W⁻¹ Aᵀ = Λ⁻¹
+            W = ca.solve(B, ca.SX.eye(n))
+            W = 0.5 * (W + W.T)
+            u_ref = ca.mtimes(B, qdd_ref) + nv + ca.mtimes(J.T, F)
+            u_cf = u_ref + ca.mtimes(J.T, ca.solve(Linv, rhs - ca.mtimes(A, u_ref)))
+        self._control = _Kernel(
+            "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, qdd_ref],
+            [u_cf, A, rhs, W, u_ref, lam_A, lam_R_in, sdd_cmd, F, Q])
+
+    def _mix(self, T_D: ca.SX, Y_A: ca.SX, B_E: ca.SX, n_E: ca.SX, sdd_D: ca.SX,
+             lam_A: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(T_DᵀY_A) λ_A − B_E s̈_D = n_E solved for the d unknowns of the mix."""
+        d = int(self.motion_mask.size)
+        if d == 0:
+            return ca.SX(0, 1), ca.SX(0, 1)
+        M = [int(i) for i in np.flatnonzero(self.motion_mask)]
+        Fm = [int(i) for i in np.flatnonzero(~self.motion_mask)]
+        A = ca.mtimes(T_D.T, Y_A)
+        lhs = ca.horzcat(*[A[:, i] for i in M], *[-B_E[:, i] for i in Fm])
+        rhs = n_E
+        for i in Fm:
+            rhs = rhs - A[:, i] * lam_A[i]
+        for i in M:
+            rhs = rhs + B_E[:, i] * sdd_D[i]
+        z = ca.solve(lhs, rhs)
+        lam, acc = ca.SX(lam_A), ca.SX(sdd_D)
+        for j, i in enumerate(M):
+            lam[i] = z[j]
+        for j, i in enumerate(Fm):
+            acc[i] = z[len(M) + j]
+        return lam, acc
+
+    def forward(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, u: ArrayLike
+                ) -> tuple[ForwardDynamics, Array]:
+        """(26)–(29) under u, and the powers (vᵀF [W], dissipated by the environment [W])."""
+        qdd, sdd, lam_A, lam_R, F, power = self._forward(rt.B, rt.n, rt.J, rt.Jdot_qdot, s,
+                                                         sdot, u)
+        return ForwardDynamics(qdd, sdd, lam_A, lam_R, F), power
+
+    def control(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, s_ref: ArrayLike,
+                sdot_ref: ArrayLike, sddot_ref: ArrayLike, kp: float, kd: float,
+                lambda_A: ArrayLike, lambda_R: ArrayLike, qddot_ref: ArrayLike
+                ) -> ControlKernelOutput:
+        """The hybrid law (33)/(39) with the closed-form right inverse of J B⁻¹."""
+        out = self._control(rt.B, rt.n, rt.J, rt.Jdot_qdot, s, sdot, s_ref, sdot_ref, sddot_ref,
+                            (kp, kd), lambda_A, lambda_R, qddot_ref)
+        return ControlKernelOutput(*out)

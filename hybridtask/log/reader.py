@@ -1,0 +1,317 @@
+"""Reading hybridtask MCAP logs back, with every CRC checked."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import mmap
+import os
+import zlib
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any, Literal, cast
+
+import numpy as np
+from mcap.reader import make_reader
+from mcap.records import (
+    Attachment,
+    Channel,
+    DataEnd,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    Schema,
+    Statistics,
+)
+from mcap.stream_reader import CRCValidationError, StreamReader
+
+from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
+from hybridtask.log.writer import SUMMARY_METADATA
+
+__all__ = ["LogContents", "log_arrays", "read_log", "summarize_log"]
+
+_NS = 1_000_000_000
+_FOOTER_TAIL = 4 + 8  # the footer's summary_crc and the closing magic
+
+
+class _MapStream:
+    """A read-only, seekable file-like view of a memory map.
+
+    Reads past the end return what is left instead of allocating the requested size, so a
+    corrupt length field cannot make the reader allocate gigabytes.
+    """
+
+    def __init__(self, buf: mmap.mmap) -> None:
+        self._buf = buf
+
+    def read(self, n: int = -1) -> bytes:
+        return self._buf.read(n)
+
+    def seek(self, pos: int, whence: Literal[0, 1, 2] = os.SEEK_SET) -> int:
+        self._buf.seek(pos, whence)
+        return self._buf.tell()
+
+    def tell(self) -> int:
+        return self._buf.tell()
+
+    def seekable(self) -> bool:
+        return True
+
+
+def _fail(path: Path, e: BaseException) -> TaskFileError:
+    if isinstance(e, OSError):
+        return TaskFileError(None, f"{path}: cannot read the MCAP log: {e.strerror or e}")
+    if isinstance(e, CRCValidationError):
+        return TaskFileError(None, f"{path}: corrupt MCAP log: {e}")
+    return TaskFileError(None, f"{path}: not a valid MCAP log ({type(e).__name__}: {e})")
+
+
+@contextlib.contextmanager
+def _mapped(path: Path) -> Iterator[mmap.mmap]:
+    with open(path, "rb") as f:
+        if os.fstat(f.fileno()).st_size == 0:
+            raise ValueError("the file is empty")
+        with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:
+            yield buf
+
+
+@dataclass(frozen=True)
+class LogContents:
+    """What an MCAP log holds, read with every CRC checked.
+
+    Attributes:
+        path: the file.
+        library: the header's ``library``.
+        summary: the run's summary (decoded from the ``hybridtask.summary`` metadata).
+        metadata: every metadata record, name -> key -> value.
+        attachments: attachment name -> bytes.
+        media_types: attachment name -> media type.
+        topics: topic -> number of messages.
+        schema_names: topic -> schema name.
+        schemas: topic -> JSON schema of its messages.
+        start_time, end_time: first and last log_time [ns].
+    """
+
+    path: Path
+    library: str
+    summary: dict[str, Any]
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    media_types: dict[str, str]
+    topics: dict[str, int]
+    schema_names: dict[str, str]
+    schemas: dict[str, dict[str, Any]] = field(repr=False)
+    start_time: int
+    end_time: int
+
+    @property
+    def duration(self) -> float:
+        """Time from the first to the last message [s]."""
+        return (self.end_time - self.start_time) / _NS
+
+    def messages(self, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
+        """``(log_time ns, decoded JSON)`` of every message on ``topic``, in log-time order."""
+        if topic not in self.topics:
+            raise UnknownNameError(None, "topic", topic, self.topics)
+        return _iter_messages(self.path, topic)
+
+
+def _iter_messages(path: Path, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
+    try:
+        with _mapped(path) as buf:
+            reader = make_reader(cast(IO[bytes], _MapStream(buf)), validate_crcs=True)
+            for _schema, _channel, message in reader.iter_messages(topics=[topic]):
+                yield message.log_time, json.loads(message.data)
+    except HybridTaskError:
+        raise
+    except Exception as e:
+        raise _fail(path, e) from e
+
+
+def _check_summary_crc(buf: mmap.mmap, footer: Footer) -> None:
+    if footer.summary_start == 0 or footer.summary_crc == 0:
+        return
+    end = len(buf) - _FOOTER_TAIL
+    if not 0 < footer.summary_start <= end:
+        raise ValueError(f"summary offset {footer.summary_start} outside the file")
+    actual = zlib.crc32(buf[footer.summary_start:end])
+    if actual != footer.summary_crc:
+        raise CRCValidationError(expected=footer.summary_crc, actual=actual, record=footer)
+
+
+def _scan(path: Path, buf: mmap.mmap) -> LogContents:
+    library = ""
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    counts: dict[int, int] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    attachments: dict[str, bytes] = {}
+    media_types: dict[str, str] = {}
+    statistics: Statistics | None = None
+    footer: Footer | None = None
+    start = end = None
+    data_end = False
+    # The stream reader checks the chunk CRCs and the data section's CRC (which covers the
+    # header, attachments and metadata); the summary's CRC is checked below.
+    for record in StreamReader(cast(IO[bytes], _MapStream(buf)), validate_crcs=True).records:
+        if isinstance(record, Message):
+            counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
+            start = record.log_time if start is None else min(start, record.log_time)
+            end = record.log_time if end is None else max(end, record.log_time)
+        elif isinstance(record, Header):
+            library = record.library
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Metadata):
+            metadata[record.name] = dict(record.metadata)
+        elif isinstance(record, Attachment):
+            attachments[record.name] = bytes(record.data)
+            media_types[record.name] = record.media_type
+        elif isinstance(record, Statistics):
+            statistics = record
+        elif isinstance(record, DataEnd):
+            data_end = True
+        elif isinstance(record, Footer):
+            footer = record
+    if footer is None or not data_end:
+        # Without its DataEnd record the data section's CRC would go unchecked.
+        raise ValueError("no footer" if footer is None else "no DataEnd record")
+    _check_summary_crc(buf, footer)
+    total = sum(counts.values())
+    if statistics is not None and statistics.message_count != total:
+        raise ValueError(
+            f"the statistics count {statistics.message_count} messages, the file holds {total}"
+        )
+    topics: dict[str, int] = {}
+    schema_names: dict[str, str] = {}
+    topic_schemas: dict[str, dict[str, Any]] = {}
+    for cid, channel in sorted(channels.items()):
+        topics[channel.topic] = counts.get(cid, 0)
+        schema = schemas.get(channel.schema_id)
+        if schema is not None:
+            schema_names[channel.topic] = schema.name
+            if schema.encoding == "jsonschema":
+                topic_schemas[channel.topic] = json.loads(schema.data)
+    raw = metadata.get(SUMMARY_METADATA, {}).get("summary")
+    summary = json.loads(raw) if raw else {}
+    return LogContents(
+        path=path, library=library, summary=summary, metadata=metadata,
+        attachments=attachments, media_types=media_types, topics=topics,
+        schema_names=schema_names, schemas=topic_schemas,
+        start_time=start or 0, end_time=end or 0,
+    )
+
+
+def read_log(path: str | os.PathLike[str]) -> LogContents:
+    """Read a log's summary, attachments and message counts, checking every CRC.
+
+    Raises:
+        TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
+    """
+    p = Path(path)
+    try:
+        with _mapped(p) as buf:
+            return _scan(p, buf)
+    except HybridTaskError:
+        raise
+    except Exception as e:
+        raise _fail(p, e) from e
+
+
+def _leaves(value: Any) -> list[Any]:
+    if isinstance(value, dict):
+        return [x for v in value.values() for x in _leaves(v)]
+    if isinstance(value, list):
+        return [x for v in value for x in _leaves(v)]
+    return [value]
+
+
+def _get(msg: Any, parts: Sequence[str]) -> Any:
+    """Follow a dotted path; a list maps the rest of the path over its items."""
+    for i, key in enumerate(parts):
+        if isinstance(msg, list):
+            return [_get(item, parts[i:]) for item in msg]
+        msg = msg[key]
+    return msg
+
+
+def log_arrays(
+    path: str | os.PathLike[str] | LogContents, topic: str, fields: Sequence[str]
+) -> dict[str, np.ndarray]:
+    """Fields of every message on ``topic`` as arrays, one row per message.
+
+    A field is a dotted path into the message; through a list it maps over the items
+    (``joints.position`` on ``/joint_states`` is the (N, n) joint positions). A field that
+    is an object or a list is flattened in order (``wrench`` on ``/contact/wrench`` is
+    (N, 6): force xyz then torque xyz; ``s`` on ``/environment/state`` is (N, e)). A field
+    that is one number gives an (N,) array. ``log_time`` gives the (N,) log times [ns] and
+    ``t`` the times [s].
+    """
+    contents = path if isinstance(path, LogContents) else read_log(path)
+    split = {f: f.split(".") for f in fields}
+    rows: dict[str, list[Any]] = {f: [] for f in fields}
+    for log_time, msg in contents.messages(topic):
+        for f in fields:
+            if f == "log_time":
+                rows[f].append(log_time)
+            elif f == "t":
+                rows[f].append(log_time / _NS)
+            else:
+                try:
+                    value = _get(msg, split[f])
+                except (KeyError, TypeError):
+                    raise UnknownNameError(
+                        None, f"field of {topic}", f, _field_names(msg)
+                    ) from None
+                rows[f].append(value if isinstance(value, int | float) else _leaves(value))
+    out: dict[str, np.ndarray] = {}
+    for f in fields:
+        dtype = np.int64 if f == "log_time" else np.float64
+        out[f] = np.asarray(rows[f], dtype=dtype)
+    return out
+
+
+def _field_names(msg: Any, prefix: str = "") -> list[str]:
+    if isinstance(msg, list):
+        return _field_names(msg[0], prefix) if msg else ([prefix] if prefix else [])
+    if not isinstance(msg, dict):
+        return [prefix]
+    out = [prefix] if prefix else []
+    for k, v in msg.items():
+        out += _field_names(v, f"{prefix}.{k}" if prefix else k)
+    return out
+
+
+def summarize_log(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """What ``hybridtask inspect FILE.mcap`` shows: JSON-ready.
+
+    Keys: ``path``, ``library``, ``duration`` [s], ``start_time``/``end_time`` [s],
+    ``samples`` (messages on ``/joint_states``), ``topics`` (topic -> count, schema name),
+    ``attachments`` (name -> media type, size), ``passed`` (or None) and ``checks``
+    (check -> "pass"/"fail").
+    """
+    log = read_log(path)
+    flat: Mapping[str, str] = log.metadata.get(SUMMARY_METADATA, {})
+    passed = flat.get("passed")
+    return {
+        "path": str(log.path),
+        "library": log.library,
+        "duration": log.duration,
+        "start_time": log.start_time / _NS,
+        "end_time": log.end_time / _NS,
+        "samples": log.topics.get("/joint_states", 0),
+        "topics": {
+            t: {"messages": n, "schema": log.schema_names.get(t, "")}
+            for t, n in log.topics.items()
+        },
+        "attachments": {
+            name: {"media_type": log.media_types[name], "size": len(data)}
+            for name, data in log.attachments.items()
+        },
+        "passed": None if passed is None else passed == "true",
+        "checks": {k[len("check."):]: v for k, v in flat.items() if k.startswith("check.")},
+    }

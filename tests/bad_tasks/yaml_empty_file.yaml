@@ -1,0 +1,1 @@
+# BAD: the file has no content but this comment -> expected a mapping of task fields
