@@ -244,6 +244,84 @@ def inspect(
                                 "[bold red]failed: " + ", ".join(failed) + "[/]"))
 
 
+def _assignments(items: list[str], option: str) -> dict[str, float]:
+    """``K=V`` strings into a mapping; a malformed one is an input error (exit 2)."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name.strip():
+                raise ValueError
+            out[name.strip()] = float(value)
+        except ValueError:
+            _err().print(f"[bold red]error:[/] {option} {escape(item)}: expected NAME=NUMBER, "
+                         "e.g. m_c=1.2", soft_wrap=True)
+            raise typer.Exit(2) from None
+    return out
+
+
+@app.command()
+def simulate(
+    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
+    torques: Annotated[Path | None, typer.Option("--torques", help="Compiled MCAP whose "
+                                                 "torques the feedforward controller applies "
+                                                 "(default: compile on the fly).")] = None,
+    controller: Annotated[str, typer.Option("--controller", help="feedforward | hybrid")
+                          ] = "feedforward",
+    set_: Annotated[list[str] | None, typer.Option("--set", help="Plant parameter NAME=VALUE "
+                                                   "(repeatable).")] = None,
+    scale: Annotated[list[str] | None, typer.Option("--scale", help="Plant parameter "
+                                                    "NAME=FACTOR (repeatable).")] = None,
+    damping_scale: Annotated[float, typer.Option("--damping-scale", help="Plant joint damping "
+                                                 "= nominal × this.")] = 1.0,
+    duration: Annotated[float | None, typer.Option("--duration", help="Simulated time [s] "
+                                                   "(default: the task's).")] = None,
+    substeps: Annotated[int, typer.Option("--substeps", help="RK4 steps per control "
+                                          "period.")] = 5,
+    no_drift_control: Annotated[bool, typer.Option("--no-drift-control", help="Do not restore "
+                                                   "the coupling after each step.")] = False,
+    output: Annotated[Path | None, typer.Option("-o", "--output", help="Report folder "
+                                                "(default: <task name>-simulation/ beside "
+                                                "the task).")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
+    from hybridtask.report import summary_of, write_report
+    from hybridtask.simulator import SimulationOptions, simulate_task
+
+    options = SimulationOptions(
+        controller=controller, torques=torques, set=_assignments(set_ or [], "--set"),
+        scale=_assignments(scale or [], "--scale"), robot_damping_scale=damping_scale,
+        substeps=substeps, drift_control=not no_drift_control, duration=duration)
+    folder = output if output is not None else file.parent / f"{file.stem}-simulation"
+    with _Progress("simulating", enabled=not json_out) as progress:
+        result = _run(lambda: simulate_task(file, options, progress=progress,
+                                            log=folder / "simulation.mcap"))
+    paths = _run(lambda: write_report(result, folder))
+    summary = summary_of(result)
+    outputs = {name: str(path) for name, path in paths.items()}
+    outputs["simulation.mcap"] = str(folder / "simulation.mcap")
+    summary["outputs"] = outputs
+    if json_out:
+        print(json.dumps(summary, indent=2, allow_nan=False))
+    else:
+        out = _out()
+        out.print(f"[bold]{result.task}[/]: {result.controller} controller, {len(result.t)} "
+                  f"samples, {result.elapsed:.2f} s "
+                  f"({len(result.t) * result.substeps / max(result.elapsed, 1e-9):.0f} "
+                  "RK4 steps/s)")
+        table = Table(title="tracking", title_justify="left")
+        for col in ("coordinate / force", "max |error|", "RMS"):
+            table.add_column(col, justify="left" if col.startswith("coord") else "right")
+        for name, v in result.tracking().items():
+            table.add_row(name, f"{v['max']:.4g}", f"{v['rms']:.4g}")
+        out.print(table)
+        render_checks(out, result.checks)
+        out.print(f"report: {escape(str(paths['report.html']))}")
+        out.print("[green]all checks pass[/]" if result.passed else "[bold red]checks failed[/]")
+    raise typer.Exit(0 if result.passed else 1)
+
+
 def main() -> None:
     """Console-script entry point."""
     try:

@@ -36,7 +36,17 @@ from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
-__all__ = ["CompileResult", "CompiledSample", "compile_samples", "compile_task"]
+__all__ = [
+    "CompileResult",
+    "CompiledSample",
+    "compile_samples",
+    "compile_task",
+    "desired_values",
+    "frames_of",
+    "open_log",
+    "prepare_folder",
+    "solve_torques",
+]
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
@@ -95,7 +105,7 @@ def _posture(task: Task, q0: Array) -> Array:
     return np.asarray(posture, dtype=float) if posture is not None else q0.copy()
 
 
-def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: str = "heun",
+def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: str = "rk4",
                     objective: str | None = None) -> Iterator[CompiledSample]:
     """The compiled trajectory, sample by sample (a generator: memory stays flat)."""
     task = system.task
@@ -128,7 +138,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
         lam_profile = np.nan_to_num(ref.lambda_A_profile)
         ctl = kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
                               lam_profile, ref.lambda_R, qdd_ref)
-        solution = _torques(qp, ctl)
+        solution = solve_torques(qp, ctl)
         first = evaluate_with(kernels, robot, rt, x, solution.u)
         last = i == samples - 1
         step = zoh_step(evaluate, x, solution.u, h, method=method, first=first)
@@ -171,10 +181,11 @@ def evaluate_with(kernels: CoupledKernels, robot: RobotModel, rt: RobotTerms, x:
                 float(power[1]))
 
 
-def _torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
+def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
     """The closed form where it is within the limits (it is then the QP's optimum), else OSQP."""
     u = ctl.u
-    if np.all(np.abs(u) <= qp.u_max * (1 + 1e-12)):
+    slack = 1e-12 * np.maximum(np.abs(qp.u_min), np.abs(qp.u_max))
+    if np.all((u >= qp.u_min - slack) & (u <= qp.u_max + slack)):
         residual = float(np.linalg.norm(ctl.A @ u - ctl.rhs))
         return TorqueSolution(u, "solved_closed_form", True, residual, 0.0, (), 0, u)
     return qp.solve(ctl.A, ctl.rhs, ctl.W, ctl.u_ref)
@@ -226,7 +237,7 @@ class _EnergyAccount:
         return abs(robot) / max(self.abs_contact + self.abs_input, 1e-12), abs(env) / scale_env
 
 
-def _frames(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
+def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
     out = {}
     for name, placement in system.robot.link_placements(x.q).items():
         out[name] = (placement.translation.tolist(),
@@ -238,7 +249,7 @@ def _frames(system: ContactSystem, x: State) -> dict[str, tuple[list[float], lis
 
 
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
-                 rate: float | None = None, method: str = "heun", objective: str | None = None,
+                 rate: float | None = None, method: str = "rk4", objective: str | None = None,
                  progress: Progress | None = None) -> CompileResult:
     """Compile a task file into torques; write the MCAP log to ``output`` if given."""
     start = time.perf_counter()
@@ -257,7 +268,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         tolerances["torque_limit_ratio"] = math.inf
     tracker = CheckTracker(tolerances)
     if output is not None:
-        _prepare_folder(Path(output))
+        prepare_folder(Path(output))
     n = robot.n
     peak, peak_t = np.zeros(n), np.zeros(n)
     lam_scale = _force_scale(profiles)
@@ -303,7 +314,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         raise
 
 
-def _prepare_folder(path: Path) -> None:
+def prepare_folder(path: Path) -> None:
     """Create the output's folder (like ``mkdir -p``); an unusable path is an input error."""
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -318,12 +329,17 @@ def _sha256(text: str) -> str:
 
 
 def _open_log(path: Path, system: ContactSystem, first: CompiledSample) -> McapLogWriter:
-    """The MCAP writer, with channels named after the first sample's checks and desired."""
+    return open_log(path, system, tuple(first.checks), tuple(_desired(system, first)))
+
+
+def open_log(path: Path, system: ContactSystem, check_names: tuple[str, ...],
+             desired_names: tuple[str, ...]) -> McapLogWriter:
+    """The MCAP writer for a system (§11 layout), the task file and URDF attached."""
     task, env_model, robot = system.task, system.environment, system.robot
     writer = McapLogWriter(
         path, joint_names=robot.joint_names, coordinate_names=env_model.names,
         active_names=env_model.active_names, reaction_names=env_model.reaction_names,
-        check_names=tuple(first.checks), desired_names=tuple(_desired(system, first)),
+        check_names=check_names, desired_names=desired_names,
         attachments=[(task.path.name, "application/yaml", task.source.encode()),
                      (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
     return writer.__enter__()
@@ -357,14 +373,19 @@ def _detail(name: str, sample: CompiledSample, system: ContactSystem) -> str:
 
 
 def _desired(system: ContactSystem, sample: CompiledSample) -> dict[str, float]:
+    return desired_values(system, sample.reference, sample.control.lambda_A)
+
+
+def desired_values(system: ContactSystem, ref: ReferenceSample, lambda_A: Array
+                   ) -> dict[str, float]:
     """The desired values logged on /task/desired: s, ṡ by name, commanded λ by name."""
-    env_model, ref = system.environment, sample.reference
+    env_model = system.environment
     desired: dict[str, float] = {}
     for i, name in enumerate(env_model.names):
         desired[name] = float(ref.s[i])
         desired[f"{name}_dot"] = float(ref.sdot[i])
     for i, name in enumerate(env_model.active_names):
-        desired[name] = float(sample.control.lambda_A[i])
+        desired[name] = float(lambda_A[i])
     for i, name in enumerate(env_model.reaction_names):
         desired[name] = float(ref.lambda_R[i])
     return desired
@@ -374,6 +395,6 @@ def _write(writer: McapLogWriter, system: ContactSystem, sample: CompiledSample)
     x, fd = sample.state, sample.dynamics
     writer.write_sample(
         sample.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=sample.control.u,
-        frames=_frames(system, x), s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F,
+        frames=frames_of(system, x), s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F,
         lambda_A=fd.lambda_A, lambda_R=fd.lambda_R, desired=_desired(system, sample),
         checks=sample.checks)

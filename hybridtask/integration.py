@@ -96,7 +96,7 @@ def _advance(x: State, h: float, f: ForwardDynamics, v: State) -> State:
     return State(x.q + h * v.qdot, x.qdot + h * f.qddot, x.s + h * v.sdot, x.sdot + h * f.sddot)
 
 
-def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float, *, method: str = "heun",
+def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float, *, method: str = "rk4",
              first: tuple[ForwardDynamics, Power] | None = None) -> Step:
     """Integrate one step of length h [s] with u [N·m] held; ``first``: the stage at x."""
     if method not in _WEIGHTS:

@@ -18,6 +18,7 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from hybridtask import __version__ as hybridtask_version
+from hybridtask.atomic import file_mode, fsync_dir
 from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.log.schemas import SCHEMA_NAMES, build_schemas
 
@@ -54,13 +55,6 @@ def _compression() -> CompressionType:
             return CompressionType.NONE
         return CompressionType.LZ4
     return CompressionType.ZSTD
-
-
-def _file_mode() -> int:
-    """Mode of a new file under the current umask (temporary files are created 0600)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
 
 
 def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
@@ -392,7 +386,7 @@ class McapLogWriter:
             self._writer.finish()
             self._file.flush()
             os.fsync(self._file.fileno())
-            os.chmod(self._file.name, _file_mode())
+            os.chmod(self._file.name, file_mode())
             self._file.close()
             os.replace(self.temp_path, self.path)
         except OSError as e:
@@ -403,7 +397,7 @@ class McapLogWriter:
             raise
         self._state = "closed"
         self._finalizer.detach()
-        _fsync_dir(self.path.parent)
+        fsync_dir(self.path.parent)
         return self.path
 
     def abort(self) -> None:
@@ -425,16 +419,3 @@ class McapLogWriter:
             self.close()
         else:
             self.abort()
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make the rename durable (POSIX); best effort elsewhere."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        with contextlib.suppress(OSError):
-            os.fsync(fd)
-    finally:
-        os.close(fd)

@@ -22,6 +22,7 @@ from hybridtask.taskfile.spec import (
     CoordinateSpec,
     EnvironmentSpec,
     Expr,
+    FeedbackSpec,
     LagrangianSpec,
     PoseSpec,
     ProfileSpec,
@@ -330,6 +331,7 @@ class _Parser:
             kp=float(gains.get("kp", _DEFAULT_KP)),
             kd=float(gains.get("kd", _DEFAULT_KD)),
             location=self.key_loc(p),
+            feedback=FeedbackSpec(**{k: float(v) for k, v in data.get("feedback", {}).items()}),
         )
 
     def profiles(

@@ -17,6 +17,7 @@ __all__ = [
     "CoordinateSpec",
     "EnvironmentSpec",
     "Expr",
+    "FeedbackSpec",
     "LagrangianSpec",
     "PoseSpec",
     "ProfileSpec",
@@ -157,6 +158,16 @@ class RedundancySpec:
 
 
 @dataclass(frozen=True)
+class FeedbackSpec:
+    """Gains of simulate's hybrid controller: PD on s errors, PI on λ errors (SPEC §9)."""
+
+    kp: float = 400.0  # [1/s²]
+    kd: float = 40.0  # [1/s]
+    kp_force: float = 0.5  # [1]
+    ki_force: float = 50.0  # [1/s]
+
+
+@dataclass(frozen=True)
 class TaskSection:
     """The desired (s, λ) profiles and how the task is executed."""
 
@@ -168,6 +179,7 @@ class TaskSection:
     kp: float
     kd: float
     location: Location
+    feedback: FeedbackSpec = FeedbackSpec()
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,345 @@
+"""``simulate``: the coupled robot–environment system under a controller (SPEC §9).
+
+The plant is the task's model, optionally perturbed (``--set m_c=1.2``, ``--scale I_c=1.1``,
+a different robot damping). It is integrated by RK4 at a multiple of the control rate with
+the torques held over each control period (zero-order hold), and its coupling restored
+after every step (drift control; the drift is a check). Controllers:
+
+- ``feedforward``: the compiled torques (from an MCAP, or compiled on the fly);
+- ``hybrid``: the inverse-dynamics law (33)/(39) on the *nominal* model, evaluated online
+  from the plant's measured state, with PD on s errors and PI on measured λ errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.compiler import (
+    compile_samples,
+    desired_values,
+    frames_of,
+    open_log,
+    prepare_folder,
+    solve_torques,
+)
+from hybridtask.errors import TaskFileError, UnknownNameError
+from hybridtask.integration import State, kernel_evaluator, project, zoh_step
+from hybridtask.inverse_dynamics import TorqueQP
+from hybridtask.kernels import CoupledKernels
+from hybridtask.log import McapLogWriter
+from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.system import ContactSystem, build_system
+from hybridtask.taskfile import load_task
+from hybridtask.taskfile.spec import Task
+
+__all__ = [
+    "CONTROLLERS",
+    "SimulationOptions",
+    "SimulationResult",
+    "perturbed_task",
+    "simulate_task",
+]
+
+Array = NDArray[np.float64]
+CONTROLLERS = ("feedforward", "hybrid")
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """How to simulate: controller, plant perturbation, integration."""
+
+    controller: str = "feedforward"
+    torques: Path | None = None  # compiled MCAP for feedforward (None: compile on the fly)
+    set: Mapping[str, float] = field(default_factory=dict)  # parameter = value
+    scale: Mapping[str, float] = field(default_factory=dict)  # parameter *= factor
+    robot_damping_scale: float = 1.0  # plant joint damping = nominal × this
+    substeps: int = 5  # RK4 steps per control period
+    drift_control: bool = True
+    duration: float | None = None  # [s], default the task's
+
+
+@dataclass
+class SimulationResult:
+    """Time series at the control rate, the checks and the summary of a simulation."""
+
+    task: str
+    controller: str
+    t: Array
+    s: Array  # (N, e)
+    s_des: Array
+    sdot: Array
+    lam: Array  # (N, d + 6 − e): λ_A then λ_R of the plant's actual wrench
+    lam_des: Array  # desired (profiles; λ_A of motion-driven coordinates: NaN)
+    u: Array  # (N, n)
+    q: Array
+    qdot: Array
+    F: Array  # (N, 6)
+    coupling: Array  # (N,) coupling residual before drift control
+    energy: Array  # (N, 4): cumulative input, robot damping, contact, environment dissipation
+    energy_residual: Array  # (N, 2): robot, environment balance residuals [J]
+    checks: list[CheckResult]
+    coordinate_names: tuple[str, ...]
+    force_names: tuple[str, ...]
+    motion_driven: NDArray[np.bool_]  # per coordinate in s
+    force_driven: NDArray[np.bool_]  # per λ component
+    joint_names: tuple[str, ...]
+    effort_limit: Array
+    parameters: dict[str, float]
+    nominal_parameters: dict[str, float]
+    elapsed: float
+    substeps: int
+    rate: float
+    extra: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        """True iff every check passed."""
+        return all(c.passed for c in self.checks)
+
+    def tracking(self) -> dict[str, dict[str, float]]:
+        """Max and RMS tracking error per driven coordinate and force component."""
+        out: dict[str, dict[str, float]] = {}
+        for j, name in enumerate(self.coordinate_names):
+            if self.motion_driven[j]:
+                err = self.s[:, j] - self.s_des[:, j]
+                out[name] = {"max": float(np.max(np.abs(err))),
+                             "rms": float(np.sqrt(np.mean(err**2)))}
+        for j, name in enumerate(self.force_names):
+            if self.force_driven[j]:
+                err = self.lam[:, j] - self.lam_des[:, j]
+                out[name] = {"max": float(np.max(np.abs(err))),
+                             "rms": float(np.sqrt(np.mean(err**2)))}
+        return out
+
+
+def perturbed_task(task: Task, values: Mapping[str, float], scales: Mapping[str, float]) -> Task:
+    """The task with parameters set or scaled; an unknown name lists the valid ones."""
+    params = dict(task.parameters)
+    for group, items in (("--set", values), ("--scale", scales)):
+        for name, value in items.items():
+            if name not in params:
+                raise UnknownNameError(None, "parameter", name, params)
+            if not math.isfinite(value):
+                raise TaskFileError(None, f"{group} {name}: expected a finite number, got {value}")
+            params[name] = float(value) if group == "--set" else params[name] * float(value)
+    return dataclasses.replace(task, parameters=params)
+
+
+def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfiles
+                   ) -> Iterator[Array]:
+    """The feedforward torques, one per control sample."""
+    if options.torques is not None:
+        from hybridtask.log import log_arrays
+
+        u = log_arrays(options.torques, "/joint_states", ["joints.effort"])["joints.effort"]
+        yield from np.asarray(u, dtype=float)
+        while True:  # past the compiled duration: hold the last torque
+            yield np.asarray(u[-1], dtype=float)
+    nominal = build_system(task)
+    last = None
+    for sample in compile_samples(nominal, profiles):
+        last = sample.control.u
+        yield last
+    while last is not None:
+        yield last
+
+
+class _HybridController:
+    """(33)/(39) on the nominal model, PD on s, PI on measured λ (SPEC §9)."""
+
+    def __init__(self, nominal: ContactSystem, profiles: TaskProfiles) -> None:
+        task = nominal.task
+        fb = task.task.feedback
+        robot = nominal.robot
+        self.nominal, self.fb = nominal, fb
+        self.kernels = CoupledKernels(nominal.environment, robot.n, profiles.motion_mask,
+                                      task.task.redundancy.objective)
+        self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
+        self.driven = np.concatenate((~profiles.motion_mask,
+                                      np.ones(6 - nominal.environment.e, dtype=bool)))
+        self.integral = np.zeros(len(self.driven))
+        red = task.task.redundancy
+        self.red = red
+        self.posture = (np.asarray(red.posture, dtype=float) if red.posture is not None
+                        else nominal.require_initial_state().q)
+
+    def __call__(self, x: State, ref: ReferenceSample, lam_meas: Array, h: float) -> Array:
+        robot, fb = self.nominal.robot, self.fb
+        d = self.nominal.environment.d
+        lam_des = np.concatenate((np.nan_to_num(ref.lambda_A_profile), ref.lambda_R))
+        error = np.where(self.driven, lam_des - lam_meas, 0.0)
+        self.integral += error * h
+        lam_cmd = lam_des + fb.kp_force * error + fb.ki_force * self.integral
+        rt = robot.terms(x.q, x.qdot)
+        qdd_ref = (self.red.posture_kp * (self.posture - x.q) - self.red.posture_kd * x.qdot
+                   if self.red.objective == "posture" else np.zeros(robot.n))
+        ctl = self.kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold, fb.kp,
+                                   fb.kd, lam_cmd[:d], lam_cmd[d:], qdd_ref)
+        return solve_torques(self.qp, ctl).u
+
+
+def simulate_task(source: str | Path | Task, options: SimulationOptions = SimulationOptions(),
+                  *, progress: Progress | None = None, log: Path | None = None
+                  ) -> SimulationResult:
+    """Simulate a task; stream the simulation's MCAP to ``log`` if given."""
+    start = time.perf_counter()
+    if options.controller not in CONTROLLERS:
+        raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
+                            f"controllers: {', '.join(CONTROLLERS)}")
+    if options.substeps < 1:
+        raise TaskFileError(None, f"substeps must be ≥ 1, got {options.substeps}")
+    nominal_task = source if isinstance(source, Task) else load_task(Path(source))
+    plant_task = perturbed_task(nominal_task, options.set, options.scale)
+    if options.robot_damping_scale != 1.0:
+        damping = build_system(nominal_task).robot.damping * options.robot_damping_scale
+        plant_task = dataclasses.replace(plant_task, robot=dataclasses.replace(
+            plant_task.robot, damping=tuple(float(x) for x in damping)))
+    nominal = build_system(nominal_task)
+    plant = build_system(plant_task)
+    profiles = task_profiles(nominal_task, nominal.environment)
+    if options.duration is not None:
+        if not options.duration > 0:
+            raise TaskFileError(None, f"--duration must be positive, got {options.duration}")
+        profiles = dataclasses.replace(profiles, duration=float(options.duration))
+    env_p, robot_p = plant.environment, plant.robot
+    e, d, k = env_p.e, env_p.d, env_p.k
+    # The plant starts where the nominal task starts: the same q₀ (its coupling holds for
+    # the plant too, as perturbations change dynamics, not geometry, unless Γ's
+    # parameters are changed: then q₀ is solved again for the plant).
+    init = plant.require_initial_state()
+    x = State(init.q, init.qdot, init.s, init.sdot)
+    plant_kernels = CoupledKernels(env_p, robot_p.n, profiles.motion_mask, "min_torque")
+    evaluate = kernel_evaluator(plant, plant_kernels)
+    h = 1.0 / profiles.rate
+    hs = h / options.substeps
+    torques = (_torque_source(nominal_task, options, profiles)
+               if options.controller == "feedforward" else None)
+    hybrid = _HybridController(nominal, profiles) if options.controller == "hybrid" else None
+    tolerances = check_tolerances(nominal_task.checks.tolerances,
+                                  nominal_task.checks.tolerance_locations,
+                                  [c.name for c in nominal_task.checks.constraints])
+    tracker = CheckTracker(tolerances)
+    n_samples = profiles.samples
+    rows: dict[str, list[Array]] = {key: [] for key in (
+        "t", "s", "s_des", "sdot", "lam", "lam_des", "u", "q", "qdot", "F", "coupling",
+        "energy", "energy_residual")}
+    work = np.zeros(4)
+    E0 = _energies(plant, x)
+    abs_contact = abs_input = 0.0
+    lam_meas = np.zeros(6 - k)
+    coupling = 0.0
+    motion_driven = np.concatenate((np.ones(k, dtype=bool), profiles.motion_mask))
+    force_driven = np.concatenate((~profiles.motion_mask, np.ones(6 - e, dtype=bool)))
+    writer: McapLogWriter | None = None
+    if log is not None:
+        prepare_folder(log)
+    try:
+        for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
+                                                         forces=False)):
+            if hybrid is not None:
+                u = hybrid(x, ref, lam_meas, h)
+            else:
+                assert torques is not None
+                u = next(torques)
+            first = evaluate(x, u)
+            fd = first[0]
+            lam_now = np.concatenate((fd.lambda_A, fd.lambda_R))
+            env_now = env_p.terms(x.s, x.sdot)
+            E = _energies(plant, x)
+            residual = (work[0] - (E[0] - E0[0]) - work[1] - work[2],
+                        work[2] - (E[1] - E0[1]) - work[3])
+            for key, value in (("t", ref.t), ("s", x.s), ("s_des", ref.s), ("sdot", x.sdot),
+                               ("lam", lam_now), ("u", u), ("q", x.q), ("qdot", x.qdot),
+                               ("F", fd.F), ("coupling", coupling), ("energy", work.copy()),
+                               ("energy_residual", np.array(residual))):
+                rows[key].append(np.asarray(value, dtype=float))
+            rows["lam_des"].append(np.concatenate((ref.lambda_A_profile, ref.lambda_R)))
+            tracker.update("coupling_residual", coupling, ref.t)
+            tracker.update("velocity_residual", plant.velocity_residual(
+                robot_p.terms(x.q, x.qdot), env_now, x.qdot, x.sdot), ref.t)
+            tracker.update("torque_limit_ratio", float(np.max(np.abs(u) / robot_p.effort_limit)),
+                           ref.t)
+            tracker.update("sim_s_tracking", float(np.max(np.abs(x.s - ref.s)[motion_driven],
+                                                          initial=0.0)), ref.t)
+            lam_err = np.abs(lam_now - np.nan_to_num(rows["lam_des"][-1]))[force_driven]
+            tracker.update("sim_lambda_tracking", float(np.max(lam_err, initial=0.0)), ref.t)
+            if log is not None:
+                checks = {"coupling_residual": coupling,
+                          "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[motion_driven],
+                                                         initial=0.0)),
+                          "sim_lambda_tracking": float(np.max(lam_err, initial=0.0)),
+                          "torque_limit_ratio": float(np.max(np.abs(u) / robot_p.effort_limit))}
+                desired = desired_values(nominal, ref, np.nan_to_num(ref.lambda_A_profile))
+                if writer is None:
+                    writer = open_log(log, plant, tuple(checks), tuple(desired))
+                writer.write_sample(
+                    ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(plant, x),
+                    s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
+                    lambda_R=fd.lambda_R, desired=desired, checks=checks)
+            if i == n_samples - 1:
+                break
+            for j in range(options.substeps):
+                step = zoh_step(evaluate, x, u, hs, method="rk4", first=first if j == 0 else None)
+                work += np.array(step.work)
+                abs_contact += abs(step.work.contact)
+                abs_input += abs(step.work.input)
+                x = step.state
+                env_x = env_p.terms(x.s, x.sdot)
+                coupling = plant.coupling_residual(robot_p.terms(x.q, x.qdot), env_x)
+                if options.drift_control:
+                    x = project(plant, x)
+            if hybrid is not None:
+                fd_meas, _ = evaluate(x, u)  # the wrench at the sample, under the torque held
+                env_n = nominal.environment.terms(x.s, x.sdot)
+                Y = np.column_stack((env_n.Y_A, env_n.Y_R))
+                # the controller's force measurement: λ of the plant's wrench seen through the
+                # nominal model's Y = [Y_A Y_R] at the measured s
+                lam_meas = np.asarray(np.linalg.lstsq(Y, fd_meas.F, rcond=None)[0], dtype=float)
+            if progress is not None:
+                progress(i + 1, n_samples)
+        if writer is not None:
+            writer.close({"task": nominal_task.name, "controller": options.controller,
+                          "checks": [c.to_dict() for c in tracker.results()]})
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    arrays = {key: np.array(v) for key, v in rows.items()}
+    scale = max(abs_contact, 1e-12)
+    res = arrays["energy_residual"][-1]
+    tracker.update("energy_balance_robot", abs(res[0]) / max(abs_contact + abs_input, 1e-12),
+                   None)
+    if d:
+        tracker.update("energy_balance_environment", abs(res[1]) / scale, None)
+    return SimulationResult(
+        task=nominal_task.name, controller=options.controller, t=arrays["t"], s=arrays["s"],
+        s_des=arrays["s_des"], sdot=arrays["sdot"], lam=arrays["lam"],
+        lam_des=arrays["lam_des"], u=arrays["u"], q=arrays["q"], qdot=arrays["qdot"],
+        F=arrays["F"], coupling=arrays["coupling"], energy=arrays["energy"],
+        energy_residual=arrays["energy_residual"], checks=tracker.results(),
+        coordinate_names=env_p.names, force_names=env_p.force_names,
+        motion_driven=motion_driven, force_driven=force_driven,
+        joint_names=robot_p.joint_names, effort_limit=robot_p.effort_limit.copy(),
+        parameters=dict(plant_task.parameters), nominal_parameters=dict(nominal_task.parameters),
+        elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate,
+        extra={"work": work.tolist(), "energy_scale": scale},
+    )
+
+
+def _energies(system: ContactSystem, x: State) -> tuple[float, float]:
+    """(robot, environment) total energies [J]."""
+    robot = system.robot
+    e = system.environment.energy(x.s, x.sdot)
+    return (robot.kinetic_energy(x.q, x.qdot) + robot.potential_energy(x.q),
+            e.kinetic + e.potential)
+
