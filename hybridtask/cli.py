@@ -51,15 +51,15 @@ def _run(fn: Callable[[], T]) -> T:
     try:
         return fn()
     except TaskFileError as e:
-        _err().print(f"[bold red]error:[/] {e}", markup=True, soft_wrap=True)
+        _err().print(f"[bold red]error:[/] {escape(str(e))}", soft_wrap=True)
         raise typer.Exit(2) from None
     except HybridTaskError as e:
-        _err().print(f"[bold red]failed:[/] {e}", markup=True, soft_wrap=True)
+        _err().print(f"[bold red]failed:[/] {escape(str(e))}", soft_wrap=True)
         raise typer.Exit(1) from None
     except Exception as e:  # a bug of ours: say so, no traceback unless asked for
         if os.environ.get("HYBRIDTASK_DEBUG"):
             raise
-        _err().print(f"[bold red]internal error:[/] {type(e).__name__}: {e} (set "
+        _err().print(f"[bold red]internal error:[/] {type(e).__name__}: {escape(str(e))} (set "
                      "HYBRIDTASK_DEBUG=1 for the traceback and please report it)", soft_wrap=True)
         raise typer.Exit(3) from None
 
@@ -103,7 +103,7 @@ def render_checks(console: Console, checks: list) -> None:
     for c in checks:
         table.add_row(c.name, _fmt(c.value), "≤" if c.bound == "max" else "≥",
                       _fmt(c.tolerance), "" if c.time is None else f"{c.time:.3f}",
-                      "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", c.detail)
+                      "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", escape(c.detail))
     console.print(table)
 
 
@@ -111,7 +111,7 @@ def render_validation(report: ValidationReport) -> None:
     """The human summary of ``validate``."""
     out = _out()
     modes = ", ".join(f"{k}: {v}" for k, v in report.modes.items()) or "none (d = 0)"
-    out.print(f"[bold]{report.task}[/]  ({report.path})")
+    out.print(f"[bold]{report.task}[/]  ({escape(report.path)})")
     out.print(f"n = {report.n}  k = {report.k}  d = {report.d}  e = {report.e}  "
               f"h = rank[J T] = {report.h}  independent DOF n+e-h = {report.independent_dof}")
     out.print(f"coordinates: {', '.join(report.coordinates)}   dynamic modes: {modes}")
@@ -123,7 +123,10 @@ def render_validation(report: ValidationReport) -> None:
     out.print(f"σ(J) = {np.array2string(report.singular_values_J, precision=4, separator=', ')}"
               f"   σ_min(JᵀY_R) = {_fmt(report.sigma_min_JtYR)}   cond(Q) = "
               f"{_fmt(report.cond_Q)}")
-    out.print(_matrix("T(s0)", report.T, report.coordinates))
+    if report.T.size:
+        out.print(_matrix("T(s0)", report.T, report.coordinates))
+    else:
+        out.print("T(s0): empty (e = 0)")
     if report.Y_R.size:
         out.print(_matrix("Y_R(s0)", report.Y_R, report.reaction))
     if report.Y_A.size:

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import ForwardDynamics
-from hybridtask.errors import TaskFileError
+from hybridtask.errors import HybridTaskError, TaskFileError
 from hybridtask.hybrid_control import ControlOutput
 from hybridtask.integration import State, Work, kernel_evaluator, project, zoh_step
 from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
@@ -38,6 +38,7 @@ from hybridtask.taskfile.spec import Task
 
 __all__ = [
     "CompileResult",
+    "CompileStoppedError",
     "CompiledSample",
     "compile_samples",
     "compile_task",
@@ -50,6 +51,14 @@ __all__ = [
 
 Array = NDArray[np.float64]
 Progress = Callable[[int, int], None]
+
+
+class CompileStoppedError(HybridTaskError):
+    """Compile could not go on at time ``t`` (the model is singular there)."""
+
+    def __init__(self, t: float, checks: dict[str, float], reason: str) -> None:
+        self.t, self.checks, self.reason = t, checks, reason
+        super().__init__(f"compile stopped at t = {t:.4g} s: {reason}")
 
 
 class CompiledSample(NamedTuple):
@@ -85,6 +94,13 @@ class CompileResult:
     def passed(self) -> bool:
         """True iff every check passed."""
         return all(c.passed for c in self.checks)
+
+    def reproducible_dict(self) -> dict[str, object]:
+        """:meth:`to_dict` without wall-clock figures or paths (for the MCAP's metadata)."""
+        out = self.to_dict()
+        for key in ("elapsed", "samples_per_second", "output"):
+            out.pop(key)
+        return out
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready result."""
@@ -138,12 +154,24 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
         lam_profile = np.nan_to_num(ref.lambda_A_profile)
         ctl = kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
                               lam_profile, ref.lambda_R, qdd_ref)
+        env = env_model.terms(x.s, x.sdot)
+        finite_Q = bool(np.all(np.isfinite(ctl.Q)))
+        conditioning = (_conditioning(rt.J, ctl.Q, env.Y_R) if finite_Q else
+                        {"sigma_min_J": float(np.linalg.svd(rt.J, compute_uv=False)[-1]),
+                         "cond_Q": math.inf})
+        if not (finite_Q and np.all(np.isfinite(ctl.u)) and np.all(np.isfinite(ctl.rhs))):
+            raise CompileStoppedError(ref.t, conditioning, "the inverse dynamics is singular: Q "
+                                      "(24b) is not invertible (jamming, Remark 7, or a "
+                                      "singular arm)")
         solution = solve_torques(qp, ctl)
         first = evaluate_with(kernels, robot, rt, x, solution.u)
         last = i == samples - 1
         step = zoh_step(evaluate, x, solution.u, h, method=method, first=first)
+        if not all(np.all(np.isfinite(a)) for a in step.state):
+            raise CompileStoppedError(ref.t, conditioning, "the coupled dynamics (25) are "
+                                      "singular over this sample (jamming, Remark 7, or a "
+                                      "singular arm)")
         fd = step.start
-        env = env_model.terms(x.s, x.sdot)
         checks = {
             "coupling_residual": system.coupling_residual(rt, env),
             "velocity_residual": system.velocity_residual(rt, env, x.qdot, x.sdot),
@@ -157,7 +185,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
                 (fd.lambda_A - lam_profile)[force_driven], fd.lambda_R - ref.lambda_R))),
                 initial=0.0)),
         }
-        checks.update(_conditioning(rt.J, ctl.Q, env.Y_R))
+        checks.update(conditioning)
         for j in both:
             checks["mode_mismatch"] = max(checks.get("mode_mismatch", 0.0),
                                           abs(fd.lambda_A[j] - ref.lambda_A_profile[j]))
@@ -258,7 +286,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     env_model, robot = system.environment, system.robot
     profiles = task_profiles(task, env_model)
     if rate is not None:
-        if not rate > 0:
+        if not (rate > 0 and math.isfinite(rate)):
             raise TaskFileError(None, f"the rate must be positive, got {rate} Hz")
         profiles = TaskProfiles(profiles.motion, profiles.force, profiles.modes,
                                 profiles.duration, float(rate))
@@ -275,38 +303,48 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     energy: _EnergyAccount | None = None
     writer: McapLogWriter | None = None
     sample: CompiledSample | None = None
+    compiled = 0
     try:
-        for i, sample in enumerate(compile_samples(system, profiles, method=method,
-                                                   objective=objective)):
-            if energy is None:
-                energy = _EnergyAccount(system, sample.state)
-            if writer is None and output is not None:
-                writer = _open_log(Path(output), system, sample)
-            t, ctrl = sample.t, sample.control
-            over = np.abs(ctrl.u) > peak
-            peak[over], peak_t[over] = np.abs(ctrl.u)[over], t
-            for name, value in sample.checks.items():
-                tracker.update(name, value if name != "lambda_tracking" else value / lam_scale,
-                               t, _detail(name, sample, system))
-            if sample.work is not None:
-                energy.add(sample.work)
-            if writer is not None:
-                _write(writer, system, sample)
-            if progress is not None:
-                progress(i + 1, profiles.samples)
-        assert energy is not None and sample is not None
-        r_robot, r_env = energy.residuals(sample.state)
-        tracker.update("energy_balance_robot", r_robot, None)
-        if env_model.d:
-            tracker.update("energy_balance_environment", r_env, None)
+        # non-finite values are detected and reported as failed checks, not warned about
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            try:
+                for i, sample in enumerate(compile_samples(system, profiles, method=method,
+                                                           objective=objective)):
+                    if energy is None:
+                        energy = _EnergyAccount(system, sample.state)
+                    if writer is None and output is not None:
+                        writer = _open_log(Path(output), system, sample)
+                    t, ctrl = sample.t, sample.control
+                    over = np.abs(ctrl.u) > peak
+                    peak[over], peak_t[over] = np.abs(ctrl.u)[over], t
+                    for name, value in sample.checks.items():
+                        scaled = value / lam_scale if name == "lambda_tracking" else value
+                        tracker.update(name, scaled, t, _detail(name, sample, system))
+                    compiled = i + 1
+                    if sample.work is not None:
+                        energy.add(sample.work)
+                    if writer is not None:
+                        _write(writer, system, sample)
+                    if progress is not None:
+                        progress(i + 1, profiles.samples)
+                assert energy is not None and sample is not None
+                r_robot, r_env = energy.residuals(sample.state)
+                tracker.update("energy_balance_robot", r_robot, None)
+                if env_model.d:
+                    tracker.update("energy_balance_environment", r_env, None)
+                tracker.update("compile_completed", 1.0, None)
+            except CompileStoppedError as stop:
+                for name, value in stop.checks.items():
+                    tracker.update(name, value, stop.t)
+                tracker.update("compile_completed", 0.0, stop.t, stop.reason)
         result = CompileResult(
-            task=task.name, output=None if output is None else str(output),
-            samples=profiles.samples, duration=profiles.duration, rate=profiles.rate,
+            task=task.name, output=None if writer is None else str(output),
+            samples=compiled, duration=profiles.duration, rate=profiles.rate,
             joint_names=robot.joint_names, peak_torque=peak, peak_torque_time=peak_t,
             effort_limit=robot.effort_limit.copy(), checks=tracker.results(),
             elapsed=time.perf_counter() - start)
         if writer is not None:
-            writer.close({**result.to_dict(), "input_sha256": _sha256(task.source)})
+            writer.close({**result.reproducible_dict(), "input_sha256": _sha256(task.source)})
         return result
     except BaseException:
         if writer is not None:

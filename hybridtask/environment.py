@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.errors import NumericalError, TaskFileError
+from hybridtask.errors import TaskFileError
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
 
@@ -276,7 +276,7 @@ class EnvironmentModel:
         """T, Ṫṡ, Y_R, Y_A, B_E, n_E and Γ(s) at (s, ṡ) (5)–(6), (8), (14b), (16)."""
         flat = self._terms_eval(s, sdot)
         if not np.all(np.isfinite(flat)):
-            raise NumericalError("environment terms", f"not finite at s = {np.asarray(s)}")
+            self._raise_not_finite(flat, s, sdot)
         out = []
         i = 0
         for j, (rows, cols) in enumerate(self._shapes):
@@ -284,6 +284,57 @@ class EnvironmentModel:
             out.append(block if j in _VECTORS else block.reshape((rows, cols), order="F"))
             i += rows * cols
         return EnvironmentTerms(*out)
+
+    def _raise_not_finite(self, flat: NDArray[np.float64], s: ArrayLike, sdot: ArrayLike) -> None:
+        """Name the quantity that is NaN/inf, where it is declared, and the state."""
+        spec = self.spec
+        sources = [("T(s) = ∂v/∂ṡ", spec.pose.location), ("Ṫṡ", spec.pose.location),
+                   ("Y_R", spec.location), ("Y_A", spec.location),
+                   ("B_E (the kinetic energy's Hessian)", spec.lagrangian.location
+                    if spec.lagrangian else spec.location),
+                   ("n_E", spec.lagrangian.location if spec.lagrangian else spec.location),
+                   ("pose position", spec.pose.location), ("pose rotation", spec.pose.location)]
+        i, bad = 0, sources[0]
+        for source, (rows, cols) in zip(sources, self._shapes, strict=True):
+            if not np.all(np.isfinite(flat[i:i + rows * cols])):
+                bad = source
+                break
+            i += rows * cols
+        what, location = bad
+        culprit = self._undefined_expression(s, sdot)
+        if culprit is not None:
+            location, what = culprit.location, f"'{culprit.text}' (or its derivative)"
+        state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(
+            (*self.names, *(f"{n}_dot" for n in self.names)),
+            np.concatenate((np.ravel(s), np.ravel(sdot))), strict=True))
+        raise TaskFileError(location, f"{what} is not finite (NaN or inf) at {state}: an "
+                            "expression is undefined there (a square root or logarithm of a "
+                            "negative number, a division by zero, an overflow)")
+
+    def _expressions(self) -> list[Expr]:
+        """Every expression of the environment, in the order of the file."""
+        spec = self.spec
+        out = [*spec.pose.position, *(r.angle for r in spec.pose.rotation)]
+        for columns in (spec.reaction, spec.active):
+            for column in (columns or {}).values():
+                out.extend(column)
+        out.extend(x for x in (spec.weight_linear, spec.weight_angular) if x is not None)
+        if spec.lagrangian is not None:
+            lag = spec.lagrangian
+            out.extend((lag.kinetic, lag.potential, lag.dissipation, *lag.force.values()))
+        return out
+
+    def _undefined_expression(self, s: ArrayLike, sdot: ArrayLike) -> Expr | None:
+        """The first expression whose value or gradient is not finite at (s, ṡ)."""
+        x = ca.vertcat(self._s, self._sd)
+        point = np.concatenate((np.ravel(s), np.ravel(sdot)))
+        for expr in self._expressions():
+            value = parse_expression(expr, self._symbols)
+            probe = ca.vertcat(value, ca.gradient(value, x), ca.vec(ca.hessian(value, x)[0]))
+            fn = ca.Function("probe", [x], [ca.densify(probe)])
+            if not np.all(np.isfinite(np.asarray(fn(point)))):
+                return expr
+        return None
 
     def energy(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentEnergy:
         """K_E, P_E [J] and the power dissipated by R_E and extra forces [W] (10b)."""

@@ -15,6 +15,7 @@ __all__ = [
     "Location",
     "NumericalError",
     "RobotModelError",
+    "SingularEnvironmentError",
     "TaskFileError",
     "UnknownNameError",
 ]
@@ -95,3 +96,16 @@ class NumericalError(HybridTaskError):
         self.what = what
         self.detail = detail
         super().__init__(f"{what}: {detail}")
+
+
+class SingularEnvironmentError(NumericalError):
+    """(14b) cannot be solved for the mix of motion- and force-driven coordinates.
+
+    Attributes:
+        time: the task time where it happened [s] (None if unknown).
+    """
+
+    def __init__(self, detail: str, time: float | None = None) -> None:
+        self.time = time
+        where = "" if time is None else f" at t = {time:.4g} s"
+        super().__init__("environment dynamics (14b)", f"{detail}{where}")

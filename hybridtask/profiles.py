@@ -9,6 +9,7 @@ spline for motion (so acceleration exists), linear for forces.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -119,7 +120,7 @@ def _limits(spec: ProfileSpec) -> tuple[float, float, float]:
 
 
 def _segment(a: float, b: float, limits: tuple[float, float, float],
-             minimum_duration: float | None) -> ruckig.Trajectory:
+             minimum_duration: float | None, spec: ProfileSpec) -> ruckig.Trajectory:
     otg = ruckig.Ruckig(1)
     inp = ruckig.InputParameter(1)
     inp.current_position, inp.target_position = [a], [b]
@@ -131,10 +132,12 @@ def _segment(a: float, b: float, limits: tuple[float, float, float],
     traj = ruckig.Trajectory(1)
     try:
         result = otg.calculate(inp, traj)
-    except RuntimeError as e:  # ruckig raises on invalid input
-        raise TaskFileError(None, f"ruckig rejected the segment {a} -> {b}: {e}") from e
-    if result != ruckig.Result.Working:
-        raise TaskFileError(None, f"ruckig could not shape the segment {a} -> {b}: {result}")
+    except Exception as e:  # ruckig.RuckigError (an Exception) or RuntimeError on bad input
+        raise TaskFileError(spec.location, f"ruckig cannot shape the segment {a:g} -> {b:g} of "
+                            f"'{spec.name}' under the limits {limits}: {e}") from e
+    if result != ruckig.Result.Working or not math.isfinite(traj.duration):
+        raise TaskFileError(spec.location, f"ruckig cannot shape the segment {a:g} -> {b:g} of "
+                            f"'{spec.name}' under the limits {limits}: {result}")
     return traj
 
 
@@ -145,8 +148,8 @@ def shape_profile(spec: ProfileSpec, parameters: Mapping[str, float], *, smooth:
         values = [evaluate_constant(w, parameters) for w in spec.waypoints]
         if initial is not None and abs(values[0] - initial) > 1e-9 * max(1.0, abs(initial)):
             raise TaskFileError(spec.waypoints[0].location,
-                                f"the first waypoint of '{spec.name}' is {values[0]!r} but the "
-                                f"coordinate's initial value is {initial!r}")
+                                f"the first waypoint of '{spec.name}' is {values[0]:g} but the "
+                                f"coordinate's initial value is {initial:g}")
         if len(values) == 1:
             return constant_profile(spec.name, values[0])
         limits = _limits(spec)
@@ -154,13 +157,13 @@ def shape_profile(spec: ProfileSpec, parameters: Mapping[str, float], *, smooth:
         times = spec.times
         for i, (a, b) in enumerate(itertools.pairwise(values)):
             wanted = None if times is None else times[i] - t
-            traj = _segment(a, b, limits, wanted)
+            traj = _segment(a, b, limits, wanted, spec)
             if wanted is not None and traj.duration > wanted + 1e-9:
                 loc = spec.field_locations.get(f"times[{i}]", spec.location)
+                needed = _segment(a, b, limits, None, spec).duration
                 raise TaskFileError(loc, f"segment {i + 1} of '{spec.name}' ({a:g} -> {b:g}) "
                                     f"must take {wanted:.6g} s but needs at least "
-                                    f"{_segment(a, b, limits, None).duration:.6g} s under its "
-                                    "limits")
+                                    f"{needed:.6g} s under its limits")
             starts.append(t)
             trajs.append(traj)
             t += traj.duration if wanted is None else wanted
@@ -168,8 +171,8 @@ def shape_profile(spec: ProfileSpec, parameters: Mapping[str, float], *, smooth:
     table = _table(spec)
     t_arr, v_arr = table[:, 0], table[:, 1]
     if initial is not None and abs(v_arr[0] - initial) > 1e-9 * max(1.0, abs(initial)):
-        raise TaskFileError(spec.location, f"the first sample of '{spec.name}' is {v_arr[0]!r} "
-                            f"but the coordinate's initial value is {initial!r}")
+        raise TaskFileError(spec.location, f"the first sample of '{spec.name}' is {v_arr[0]:g} "
+                            f"but the coordinate's initial value is {initial:g}")
     return Profile(spec.name, float(t_arr[-1]), _Table(t_arr, v_arr, smooth))
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.environment import EnvironmentModel, EnvironmentTerms
-from hybridtask.errors import TaskFileError
+from hybridtask.errors import SingularEnvironmentError, TaskFileError
 from hybridtask.profiles import Profile, constant_profile, shape_profile
 from hybridtask.taskfile.spec import Task
 
@@ -31,6 +31,7 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+MAX_SAMPLES = 10_000_000  # a task longer than this is an input error, not a long wait
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,11 @@ def task_profiles(task: Task, env: EnvironmentModel) -> TaskProfiles:
     if duration <= 0:
         raise TaskFileError(section.location, "the task has zero duration: give task.duration "
                             "or a profile that moves")
+    samples = duration * section.rate + 1
+    if samples > MAX_SAMPLES:
+        raise TaskFileError(section.location, f"the task has {samples:.3g} samples ({duration:g} s"
+                            f" at {section.rate:g} Hz); at most {MAX_SAMPLES:,}: lower task.rate "
+                            "or the duration (slow profile limits lengthen it)")
     return TaskProfiles(motion, force, tuple(modes), float(duration), float(section.rate))
 
 
@@ -122,6 +128,12 @@ def solve_environment_mix(
     M, F = motion_mask, ~motion_mask
     lhs = np.column_stack((A[:, M], -env.B_E[:, F]))
     rhs = env.n_E - A[:, F] @ lam[F] + env.B_E[:, M] @ acc[M]
+    sv = np.linalg.svd(lhs, compute_uv=False)
+    if not sv[-1] > 1e-12 * max(sv[0], 1e-300):
+        raise SingularEnvironmentError(
+            f"[T_DᵀY_A (motion columns), −B_E (force columns)] is singular (σ = "
+            f"{np.array2string(sv, precision=3)}): the active directions do no work on s_D "
+            "(T_DᵀY_A singular) or B_E is not positive definite")
     z = np.linalg.solve(lhs, rhs)
     n_m = int(M.sum())
     lam[M] = z[:n_m]
@@ -184,7 +196,10 @@ def reference_trajectory(
     # costs a tracking error ~ jerk·h / (2 kp).
     for i in range(n):
         t = i * h
-        ss, ssd, acc, lam, lam_R, lam_A = accelerations(t, s[free], sd[free])
+        try:
+            ss, ssd, acc, lam, lam_R, lam_A = accelerations(t, s[free], sd[free])
+        except SingularEnvironmentError as e:
+            raise SingularEnvironmentError(e.detail, t) from None
         s, sd = ss, ssd
         hold = acc.copy()
         hold[~free] = (velocities(t + h)[~free] - ssd[~free]) / h

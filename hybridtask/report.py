@@ -42,34 +42,34 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
-def _plot_coordinates(r: SimulationResult, path: Path) -> Path:
-    fig, axes = _figure(len(r.coordinate_names))
-    for j, (ax, name) in enumerate(zip(axes, r.coordinate_names, strict=True)):
-        ax.plot(r.t, r.s[:, j], label=f"{name}", lw=1.5)
-        label = "desired" if r.motion_driven[j] else "nominal (force-driven)"
-        ax.plot(r.t, r.s_des[:, j], "--", label=label, lw=1.0)
+def _plot_tracked(t: np.ndarray, actual: np.ndarray, desired: np.ndarray,
+                  names: tuple[str, ...], driven: np.ndarray, undriven_label: str | None,
+                  title: str, path: Path) -> Path:
+    """One panel per component: actual, and desired where driven (dashed)."""
+    fig, axes = _figure(len(names))
+    for j, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        ax.plot(t, actual[:, j], label=name, lw=1.5)
+        if driven[j] or undriven_label is not None:
+            label = "desired" if driven[j] else undriven_label
+            ax.plot(t, desired[:, j], "--", label=label, lw=1.0)
         ax.set_ylabel(name)
         ax.legend(loc="upper right", fontsize=8)
         ax.grid(alpha=0.3)
-    axes[0].set_title(f"{r.task}: environment coordinates s vs s_des ({r.controller})")
+    axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _plot_coordinates(r: SimulationResult, path: Path) -> Path:
+    return _plot_tracked(r.t, r.s, r.s_des, r.coordinate_names, r.motion_driven,
+                         "nominal (force-driven)",
+                         f"{r.task}: environment coordinates s vs s_des ({r.controller})", path)
 
 
 def _plot_forces(r: SimulationResult, path: Path) -> Path:
-    fig, axes = _figure(len(r.force_names))
-    for j, (ax, name) in enumerate(zip(axes, r.force_names, strict=True)):
-        ax.plot(r.t, r.lam[:, j], label=name, lw=1.5)
-        if r.force_driven[j]:
-            ax.plot(r.t, r.lam_des[:, j], "--", label="desired", lw=1.0)
-        ax.set_ylabel(name)
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].set_title("contact force parameters λ vs λ_des (active, then reaction)")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _plot_tracked(r.t, r.lam, r.lam_des, r.force_names, r.force_driven, None,
+                         "contact force parameters λ vs λ_des (active, then reaction)", path)
 
 
 def _plot_torques(r: SimulationResult, path: Path) -> Path:
@@ -153,7 +153,11 @@ def _num(x: float) -> float | str:
 def summary_of(r: SimulationResult) -> dict[str, object]:
     """The JSON summary (``schemas/summary.schema.json``)."""
     peaks = np.max(np.abs(r.u), axis=0) if len(r.u) else np.zeros(len(r.joint_names))
-    changed = {k: v for k, v in r.parameters.items() if r.nominal_parameters.get(k) != v}
+    changed: dict[str, float] = {k: v for k, v in r.parameters.items()
+                                 if r.nominal_parameters.get(k) != v}
+    damping = r.extra.get("robot_damping_scale", 1.0)
+    if damping != 1.0:
+        changed["robot_damping_scale"] = float(damping)  # type: ignore[arg-type]
     return {
         "hybridtask": __version__, "task": r.task, "controller": r.controller,
         "passed": r.passed, "duration": float(r.t[-1]) if len(r.t) else 0.0,

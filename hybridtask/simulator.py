@@ -35,7 +35,7 @@ from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.integration import State, kernel_evaluator, project, zoh_step
 from hybridtask.inverse_dynamics import TorqueQP
 from hybridtask.kernels import CoupledKernels
-from hybridtask.log import McapLogWriter
+from hybridtask.log import McapLogWriter, log_arrays, read_log
 from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
@@ -139,10 +139,8 @@ def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfile
                    ) -> Iterator[Array]:
     """The feedforward torques, one per control sample."""
     if options.torques is not None:
-        from hybridtask.log import log_arrays
-
-        u = log_arrays(options.torques, "/joint_states", ["joints.effort"])["joints.effort"]
-        yield from np.asarray(u, dtype=float)
+        u = _compiled_torques(options.torques, build_system(task), profiles)
+        yield from u
         while True:  # past the compiled duration: hold the last torque
             yield np.asarray(u[-1], dtype=float)
     nominal = build_system(task)
@@ -152,6 +150,26 @@ def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfile
         yield last
     while last is not None:
         yield last
+
+
+def _compiled_torques(path: Path, system: ContactSystem, profiles: TaskProfiles) -> Array:
+    """The efforts of a compiled MCAP, checked against the task's joints and rate."""
+    arrays = log_arrays(path, "/joint_states", ["joints.effort", "log_time"])
+    u = np.asarray(arrays["joints.effort"], dtype=float)
+    robot = system.robot
+    first = next(iter(read_log(path).messages("/joint_states")), None)
+    names = tuple(j["name"] for j in first[1]["joints"]) if first is not None else ()
+    if u.ndim != 2 or u.shape[1] != robot.n or names != robot.joint_names:
+        raise TaskFileError(None, f"{path}: its torques are for the joints {list(names)}, the "
+                            f"task's robot has {list(robot.joint_names)}")
+    times = np.asarray(arrays["log_time"], dtype=np.int64)
+    if len(times) > 1:
+        rate = 1e9 / float(np.median(np.diff(times)))
+        if abs(rate - profiles.rate) > 1e-6 * profiles.rate:
+            raise TaskFileError(None, f"{path}: its torques were compiled at {rate:.6g} Hz, the "
+                                f"task runs at {profiles.rate:g} Hz: compile at the task's rate "
+                                "(hybridtask compile without --rate)")
+    return u
 
 
 class _HybridController:
@@ -332,7 +350,8 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
         joint_names=robot_p.joint_names, effort_limit=robot_p.effort_limit.copy(),
         parameters=dict(plant_task.parameters), nominal_parameters=dict(nominal_task.parameters),
         elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate,
-        extra={"work": work.tolist(), "energy_scale": scale},
+        extra={"work": work.tolist(), "energy_scale": scale,
+               "robot_damping_scale": options.robot_damping_scale},
     )
 
 

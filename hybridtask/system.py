@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.coupled import CoupledTerms, coupled_terms
 from hybridtask.environment import EnvironmentModel, EnvironmentTerms
-from hybridtask.errors import RobotModelError
+from hybridtask.errors import RobotModelError, TaskFileError
 from hybridtask.robot import RobotModel, RobotTerms
 from hybridtask.taskfile.spec import Task
 
@@ -116,5 +116,10 @@ class ContactSystem:
 def build_system(task: Task) -> ContactSystem:
     """The robot (Pinocchio), the environment (CasADi) and their coupling for ``task``."""
     robot = RobotModel.from_spec(task.robot)
+    red = task.task.redundancy
+    if red.posture is not None and len(red.posture) != robot.n:
+        raise TaskFileError(red.posture_location or red.location,
+                            f"redundancy.posture has {len(red.posture)} values, expected "
+                            f"n = {robot.n} (joints {', '.join(robot.joint_names)})")
     environment = EnvironmentModel(task.environment, task.parameters)
     return ContactSystem(task, robot, environment)

@@ -19,6 +19,7 @@ from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import coupled_terms, jamming, rank_J_T
 from hybridtask.environment import EnvironmentTerms
+from hybridtask.errors import SingularEnvironmentError
 from hybridtask.reference import TaskProfiles, reference_trajectory, task_profiles
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
@@ -174,11 +175,16 @@ def validate_task(source: str | Path | Task) -> ValidationReport:
     tracker.update("initial_velocity_residual", init.velocity_residual, 0.0)
     tracker.update("coupling_residual", system.coupling_residual(rt, et), 0.0)
     jam = jamming(rt, et, terms.coupled)
-    if init.converged:
-        _check_along_task(system, profiles, tracker, init.q)
-    else:
-        for ref in reference_trajectory(profiles, env_model):
-            environment_checks(tracker, env_model.terms(ref.s, ref.sdot), env_model.k, ref.t)
+    environment_checks(tracker, et, env_model.k, 0.0)
+    try:
+        if init.converged:
+            _check_along_task(system, profiles, tracker, init.q)
+        else:
+            for ref in reference_trajectory(profiles, env_model):
+                environment_checks(tracker, env_model.terms(ref.s, ref.sdot), env_model.k, ref.t)
+        tracker.update("environment_solvable", 1.0, None)
+    except SingularEnvironmentError as e:
+        tracker.update("environment_solvable", 0.0, e.time, e.detail)
     return ValidationReport(
         task=task.name, path=str(task.path), n=system.robot.n, k=env_model.k, d=env_model.d,
         e=env_model.e, h=rank_J_T(rt, et), coordinates=env_model.names,

@@ -320,6 +320,7 @@ class _Parser:
             posture_kp=float(red.get("kp", 50.0)),
             posture_kd=float(red.get("kd", 10.0)),
             location=self.key_loc((*p, "redundancy")),
+            posture_location=self.loc((*p, "redundancy", "posture")) if "posture" in red else None,
         )
         duration = data.get("duration")
         return TaskSection(

@@ -155,6 +155,7 @@ class RedundancySpec:
     posture_kp: float = 50.0
     posture_kd: float = 10.0
     location: Location | None = None
+    posture_location: Location | None = None
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,345 @@
+"""Benchmark of ``hybridtask compile`` (SPEC §16). A script, not a test.
+
+For each task it measures, in one run:
+
+- compile throughput [samples/s]: ``compile_task`` without output and with the MCAP log
+  written to a temporary folder, end to end (setup included) and per sample in the steady
+  state (between the first and the last progress callback);
+- the floor of the unavoidable library calls per sample: one ``RobotModel.terms(q, q̇)``
+  (Pinocchio: forward kinematics, Jacobian, J̇q̇, CRBA, NLE), one ``EnvironmentModel.terms(s,
+  ṡ)`` and one 6×6 ``np.linalg.solve``, timed with ``time.perf_counter`` over ≥ 2000
+  repetitions at states of the compiled trajectory (read back from its MCAP log);
+- the ratio of the steady-state time per sample to that floor;
+- peak memory (maxrss growth over the compile, each in a fresh ``python -c`` subprocess) for
+  the task and for the same task ``--long-factor`` times longer (profiles hold their last
+  values), both written to MCAP: it must stay flat.
+
+Usage::
+
+    python benchmarks/bench_compile.py [--tasks crank_free_knob door_closer ...]
+        [--long-factor 10] [--memory-rate 250] [--repeats 2000] [--json]
+
+The memory runs use ``--memory-rate`` (default 250 Hz; 0: the task's own rate) so that the
+10× runs stay short: what is measured is memory against the number of samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hybridtask import __version__
+from hybridtask.compiler import compile_task
+from hybridtask.log import log_arrays, read_log
+from hybridtask.system import build_system
+from hybridtask.taskfile import load_task
+
+ROOT = Path(__file__).resolve().parent.parent
+TASKS = ROOT / "tasks"
+
+# Run in a fresh interpreter: maxrss is then this compile's, not the benchmark's.
+_MEMORY_PROBE = textwrap.dedent("""
+    import dataclasses, json, resource, sys, tempfile, time, tracemalloc
+    from pathlib import Path
+    from hybridtask.compiler import compile_task
+    from hybridtask.environment import EnvironmentModel
+    from hybridtask.reference import task_profiles
+    from hybridtask.taskfile import load_task
+
+    def status(key):  # VmRSS / VmHWM [KiB] (Linux), else maxrss
+        try:
+            with open("/proc/self/status") as f:
+                for line in f:
+                    if line.startswith(key + ":"):
+                        return int(line.split()[1])
+        except OSError:
+            pass
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+    def reset_peak():  # VmHWM := VmRSS (Linux >= 4.0); False if not possible
+        try:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+            return True
+        except OSError:
+            return False
+
+    path, factor, rate, trace = sys.argv[1], float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
+    task = load_task(Path(path))
+    env = EnvironmentModel(task.environment, task.parameters)
+    duration = task_profiles(task, env).duration * factor
+    task = dataclasses.replace(task, task=dataclasses.replace(task.task, duration=duration))
+    rate = rate if rate > 0 else task.task.rate
+    del env
+    exact = reset_peak()
+    before = status("VmRSS") if exact else status("VmHWM")
+    if trace == "1":
+        tracemalloc.start()
+    with tempfile.TemporaryDirectory() as folder:
+        out = Path(folder) / "long.mcap"
+        start = time.perf_counter()
+        result = compile_task(task, out, rate=rate)
+        elapsed = time.perf_counter() - start
+        size = out.stat().st_size
+    traced = tracemalloc.get_traced_memory()[1] if trace == "1" else None
+    peak = status("VmHWM")
+    print(json.dumps({"samples": result.samples, "duration": duration, "rate": rate,
+                      "rss_before_kib": before, "rss_peak_kib": peak,
+                      "growth_kib": peak - before, "peak_reset": exact,
+                      "tracemalloc_peak_kib": None if traced is None else traced / 1024,
+                      "mcap_bytes": size, "elapsed": elapsed}))
+""")
+
+
+def task_files(names: Sequence[str] | None) -> list[Path]:
+    """The built-in tasks, or those named (file stem or path)."""
+    if not names:
+        return sorted(TASKS.glob("*.yaml"))
+    out = []
+    for name in names:
+        p = Path(name)
+        if not p.suffix:
+            p = TASKS / f"{name}.yaml"
+        if not p.is_file():
+            raise SystemExit(f"no task file {p}")
+        out.append(p)
+    return out
+
+
+class _Clock:
+    """A progress callback that timestamps the first and the last sample."""
+
+    def __init__(self) -> None:
+        self.first = self.last = 0.0
+        self.total = 0
+
+    def __call__(self, done: int, total: int) -> None:
+        now = time.perf_counter()
+        if done == 1:
+            self.first = now
+        self.last, self.total = now, total
+
+
+def time_compile(path: Path, output: Path | None) -> dict[str, Any]:
+    """One compile: end-to-end and steady-state rates."""
+    clock = _Clock()
+    start = time.perf_counter()
+    result = compile_task(path, output, progress=clock)
+    total = time.perf_counter() - start
+    per_sample = (clock.last - clock.first) / max(result.samples - 1, 1)
+    out = {"samples": result.samples, "rate": result.rate, "seconds": total,
+           "samples_per_second": result.samples / total,
+           "setup_seconds": clock.first - start,
+           "steady_us_per_sample": 1e6 * per_sample,
+           "steady_samples_per_second": 1.0 / per_sample if per_sample > 0 else float("inf"),
+           "passed": result.passed}
+    if output is not None:
+        out["mcap_bytes"] = output.stat().st_size
+    return out
+
+
+def _states(log_path: Path, count: int) -> tuple[np.ndarray, ...]:
+    """Up to ``count`` states (q, q̇, s, ṡ) evenly spaced along the compiled trajectory."""
+    log = read_log(log_path)
+    js = log_arrays(log, "/joint_states", ["joints.position", "joints.velocity"])
+    env = log_arrays(log, "/environment/state", ["s", "s_dot"])
+    n = len(js["joints.position"])
+    idx = np.unique(np.linspace(0, n - 1, min(count, n)).round().astype(int))
+    return (js["joints.position"][idx], js["joints.velocity"][idx], env["s"][idx],
+            env["s_dot"][idx])
+
+
+def floor(path: Path, log_path: Path, repeats: int) -> dict[str, float]:
+    """Per-sample time of the unavoidable calls at the task's own states [µs]."""
+    system = build_system(load_task(path))
+    robot, env = system.robot, system.environment
+    q, qd, s, sd = _states(log_path, 200)
+    k = len(q)
+    rng = np.random.default_rng(0)
+    # A 6×6 system like (25)'s Q: J B⁻¹ Jᵀ at the state, made well conditioned.
+    mats, rhs = [], []
+    for i in range(k):
+        rt = robot.terms(q[i], qd[i])
+        mats.append(rt.J @ np.linalg.solve(rt.B, rt.J.T) + np.eye(6))
+        rhs.append(rng.standard_normal(6))
+    order = [i % k for i in range(repeats)]
+
+    def run(fn: Any) -> float:
+        for i in order[: min(200, repeats)]:  # warm up
+            fn(i)
+        start = time.perf_counter()
+        for i in order:
+            fn(i)
+        return 1e6 * (time.perf_counter() - start) / repeats
+
+    def all_three(i: int) -> None:
+        robot.terms(q[i], qd[i])
+        env.terms(s[i], sd[i])
+        np.linalg.solve(mats[i], rhs[i])
+
+    return {
+        "repeats": repeats,
+        "states": k,
+        "robot_terms_us": run(lambda i: robot.terms(q[i], qd[i])),
+        "environment_terms_us": run(lambda i: env.terms(s[i], sd[i])),
+        "solve_6x6_us": run(lambda i: np.linalg.solve(mats[i], rhs[i])),
+        "floor_us": run(all_three),
+    }
+
+
+def memory(path: Path, factor: float, rate: float, trace: bool) -> dict[str, Any]:
+    """Peak-RSS growth (and optionally the tracemalloc peak) of one compile with MCAP output,
+    in a fresh interpreter."""
+    run = subprocess.run([sys.executable, "-c", _MEMORY_PROBE, str(path), str(factor),
+                          str(rate), "1" if trace else "0"], capture_output=True, text=True,
+                         check=False)
+    if run.returncode != 0:
+        return {"error": (run.stderr.strip().splitlines() or ["failed"])[-1]}
+    return dict(json.loads(run.stdout.strip().splitlines()[-1]))
+
+
+def bench_task(path: Path, repeats: int) -> dict[str, Any]:
+    with tempfile.TemporaryDirectory() as folder:
+        log = Path(folder) / f"{path.stem}.mcap"
+        no_output = time_compile(path, None)
+        with_mcap = time_compile(path, log)
+        fl = floor(path, log, repeats)
+    return {"task": path.stem, "no_output": no_output, "mcap": with_mcap, "floor": fl,
+            "ratio_no_output": no_output["steady_us_per_sample"] / fl["floor_us"],
+            "ratio_mcap": with_mcap["steady_us_per_sample"] / fl["floor_us"]}
+
+
+def _table(head: Sequence[str], sub: Sequence[str], rows: list[Sequence[str]]) -> list[str]:
+    widths = [max(len(x[i]) for x in (head, sub, *rows)) for i in range(len(head))]
+
+    def fmt(row: Sequence[str]) -> str:
+        return "  ".join(c.ljust(w) if i == 0 else c.rjust(w)
+                         for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip()
+
+    return [fmt(head), fmt(sub), "  ".join("-" * w for w in widths), *map(fmt, rows)]
+
+
+def _mib(kib: float | None) -> str:
+    return "-" if kib is None else f"{kib / 1024:.1f}"
+
+
+def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
+    """The human tables: throughput against the floor, then memory."""
+    lines = [f"hybridtask {meta['hybridtask']} compile benchmark — Python {meta['python']}, "
+             f"numpy {meta['numpy']}, pinocchio {meta['pinocchio']}, {meta['cpus']} CPUs", ""]
+    rows: list[Sequence[str]] = []
+    for r in results:
+        fl, no, mc = r["floor"], r["no_output"], r["mcap"]
+        rows.append((r["task"], str(no["samples"]), f"{no['rate']:g}",
+                     f"{no['samples_per_second']:.0f}", f"{mc['samples_per_second']:.0f}",
+                     f"{no['steady_us_per_sample']:.0f}", f"{mc['steady_us_per_sample']:.0f}",
+                     f"{fl['floor_us']:.1f}", f"{fl['robot_terms_us']:.1f}",
+                     f"{fl['environment_terms_us']:.1f}", f"{fl['solve_6x6_us']:.1f}",
+                     f"{r['ratio_no_output']:.1f}", f"{r['ratio_mcap']:.1f}"))
+    lines += _table(
+        ("task", "samples", "rate", "samples/s", "samples/s", "µs/sample", "µs/sample",
+         "floor", "robot", "env", "solve", "ratio", "ratio"),
+        ("", "", "[Hz]", "no output", "MCAP", "no output", "MCAP", "[µs]", "[µs]", "[µs]",
+         "[µs]", "no output", "MCAP"), rows)
+    lines += ["", "samples/s: end to end (setup included). µs/sample: steady state, between "
+              "the first and the last sample.",
+              f"floor: one RobotModel.terms + one EnvironmentModel.terms + one 6×6 "
+              f"np.linalg.solve per sample ({meta['repeats']} repetitions at states of the "
+              "task); ratio = µs/sample / floor."]
+    mem_rows: list[Sequence[str]] = []
+    for r in results:
+        m = r.get("memory")
+        if not m:
+            continue
+        base, long = m["base"], m["long"]
+        if "error" in base or "error" in long:
+            mem_rows.append((r["task"], base.get("error", "") or long.get("error", ""),
+                             *[""] * 8))
+            continue
+        mem_rows.append((
+            r["task"], str(base["samples"]), str(long["samples"]), _mib(base["rss_before_kib"]),
+            _mib(base["growth_kib"]), _mib(long["growth_kib"]),
+            _mib(long["growth_kib"] - base["growth_kib"]),
+            f"{_mib(base['tracemalloc_peak_kib'])} / {_mib(long['tracemalloc_peak_kib'])}",
+            f"{base['mcap_bytes'] / 1e6:.1f} / {long['mcap_bytes'] / 1e6:.1f}",
+            f"{base['elapsed']:.1f} / {long['elapsed']:.1f}"))
+    if mem_rows:
+        lines += ["", f"memory: compile with MCAP output in a fresh process each, at "
+                  f"{meta['memory_rate']}, the task and its duration × {meta['long_factor']:g}"]
+        lines += _table(
+            ("task", "samples", "samples", "RSS before", "peak RSS +", "peak RSS +",
+             "long − base", "tracemalloc peak", "MCAP", "time"),
+            ("", "base", "long", "[MiB]", "base [MiB]", "long [MiB]", "[MiB]",
+             "base / long [MiB]", "[MB]", "[s]"), mem_rows)
+        lines += ["", "peak RSS +: peak resident memory during the compile minus the resident "
+                  "memory before it (VmHWM reset by /proc/self/clear_refs); flat memory: "
+                  "long − base ≈ 0."]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--tasks", nargs="+", help="task stems in tasks/ or paths (default all)")
+    parser.add_argument("--long-factor", type=float, default=10.0,
+                        help="duration factor of the long memory run (default 10)")
+    parser.add_argument("--memory-rate", type=float, default=250.0,
+                        help="rate of the memory runs [Hz] (default 250; 0: the task's)")
+    parser.add_argument("--repeats", type=int, default=2000,
+                        help="repetitions of the floor timing (default 2000, at least 2000)")
+    parser.add_argument("--jobs", type=int, default=2,
+                        help="memory subprocesses run in parallel (default 2)")
+    parser.add_argument("--no-memory", action="store_true", help="skip the memory runs")
+    parser.add_argument("--tracemalloc", action="store_true",
+                        help="also record the tracemalloc peak in the memory runs (slower)")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    args = parser.parse_args(argv)
+    repeats = max(args.repeats, 2000)
+    files = task_files(args.tasks)
+    for f in files:  # fail early on a bad task file, not after minutes of timing
+        load_task(f)
+
+    results = []
+    for f in files:
+        print(f"timing {f.stem} …", file=sys.stderr, flush=True)
+        results.append(bench_task(f, repeats))
+    if not args.no_memory:
+        print(f"memory runs ({len(files) * 2} subprocesses, {args.jobs} at a time) …",
+              file=sys.stderr, flush=True)
+        jobs = [(i, kind, factor) for i in range(len(files))
+                for kind, factor in (("long", args.long_factor), ("base", 1.0))]
+        with ThreadPoolExecutor(max_workers=max(args.jobs, 1)) as pool:
+            futures = {job: pool.submit(memory, files[job[0]], job[2], args.memory_rate,
+                                         args.tracemalloc)
+                       for job in jobs}
+        for (i, kind, _factor), fut in futures.items():
+            results[i].setdefault("memory", {})[kind] = fut.result()
+    import pinocchio
+
+    meta = {"hybridtask": __version__, "python": platform.python_version(),
+            "numpy": np.__version__, "pinocchio": pinocchio.__version__,
+            "cpus": os.cpu_count(), "repeats": repeats, "long_factor": args.long_factor,
+            "memory_rate": (f"{args.memory_rate:g} Hz" if args.memory_rate > 0
+                            else "the task's rate")}
+    if args.json:
+        print(json.dumps({"meta": meta, "tasks": results}, indent=2))
+    else:
+        print(render(results, meta))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+

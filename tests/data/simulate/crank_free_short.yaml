@@ -1,0 +1,50 @@
+# yaml-language-server: $schema=../../../schemas/task.schema.json
+hybridtask: 1
+name: crank-free-knob-short
+description: >
+  tests/test_simulate.py: tasks/crank_free_knob.yaml (paper V-A) with a short profile, the
+  crank turning by 1 rad (ruckig: 0.92 s under the same limits) in a 1 s task at 250 Hz, so
+  that simulations (and the CLI runs) stay cheap; the tests change the rate where they need.
+  Same parameters, robot and environment.
+parameters:
+  r: 0.12       # crank web length [m]
+  y_A: 0.45     # crank axis position [m]
+  z_A: 0.35
+  I_c: 0.03     # crank inertia about its axis [kg·m²]
+  m_c: 1.0      # crank mass [kg]
+  l_c: 0.06     # distance of the centre of mass from the axis [m]
+  D_c: 0.05     # viscous friction at the axis [N·m·s/rad]
+  g: 9.81
+robot:
+  urdf: ../../../tasks/robots/arm6.urdf
+  frame: tool0
+  tool: {xyz: [0, 0, 0.05], rpy: [0, -1.5707963267948966, 0]}   # C's x axis = flange axis
+  seed: [-1.155, -2.148, -1.499, 0.506, 0.416, -1.571]   # IK seed of the initial pose
+  armature: 0.1   # reflected rotor inertia [kg·m²] (not in URDF)
+environment:
+  kinematic:
+    s_K: {initial: 0.0}
+  dynamic:
+    s_D: {initial: 0.0}
+  pose:                                   # (42)
+    position: ["0", "y_A + r*cos(s_D)", "z_A + r*sin(s_D)"]
+    rotation: [{x: "s_K"}]
+  lagrangian:                             # (45), with the typo g I_c m_c -> g l_c m_c
+    kinetic: "0.5*I_c*s_D_dot^2"
+    potential: "g*l_c*m_c*sin(s_D)"
+    dissipation: "0.5*D_c*s_D_dot^2"
+  reaction:                               # Y_R of (44)
+    f_b:  [1, 0, 0, 0, 0, 0]
+    f_c:  [0, "cos(s_D)", "sin(s_D)", 0, 0, 0]
+    m_y0: [0, 0, 0, 0, 1, 0]
+    m_z0: [0, 0, 0, 0, 0, 1]
+  active:                                 # Y_A of (44): λ_A is the tangential force [N]
+    f_t:  [0, "-sin(s_D)", "cos(s_D)", 0, 0, 0]
+task:
+  rate: 250
+  duration: 1.0
+  motion:
+    s_D: {waypoints: [0.0, 1.0], max_velocity: 3.0, max_acceleration: 6.0, max_jerk: 60}
+  redundancy: {objective: min_torque}
+checks:
+  torque_limits: true
