@@ -235,6 +235,13 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     # the plant too, as perturbations change dynamics, not geometry, unless Γ's
     # parameters are changed: then q₀ is solved again for the plant).
     init = plant.require_initial_state()
+    if env_p.d:
+        eig = float(np.linalg.eigvalsh(env_p.terms(init.s, init.sdot).B_E).min())
+        if not eig > 0:
+            changed = sorted({*options.set, *options.scale})
+            raise TaskFileError(None, f"the plant's environment inertia B_E is not positive "
+                                f"definite at s₀ (smallest eigenvalue {eig:.3g}) after "
+                                f"--set/--scale of {', '.join(changed) or 'nothing'}")
     x = State(init.q, init.qdot, init.s, init.sdot)
     plant_kernels = CoupledKernels(env_p, robot_p.n, profiles.motion_mask, "min_torque")
     evaluate = kernel_evaluator(plant, plant_kernels)
@@ -297,7 +304,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
                                                          initial=0.0)),
                           "sim_lambda_tracking": float(np.max(lam_err, initial=0.0)),
                           "torque_limit_ratio": float(np.max(np.abs(u) / robot_p.effort_limit))}
-                desired = desired_values(nominal, ref, np.nan_to_num(ref.lambda_A_profile))
+                desired = desired_values(nominal, ref, ref.lambda_A)
                 if writer is None:
                     writer = open_log(log, plant, tuple(checks), tuple(desired))
                 writer.write_sample(
