@@ -270,7 +270,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
         prepare_folder(log)
     try:
         for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
-                                                         forces=False)):
+                                                         forces=log is not None)):
             if hybrid is not None:
                 u = hybrid(x, ref, lam_meas, h)
             else:
