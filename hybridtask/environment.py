@@ -17,7 +17,6 @@ from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
-import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import TaskFileError
@@ -211,7 +210,9 @@ class EnvironmentModel:
             P0 = np.array(
                 ca.Function("P", [self._s, self._sd], [projector])(self.s0, self.sdot0)
             )
-            _, _, piv = scipy.linalg.qr(P0, pivoting=True)
+            from scipy.linalg import qr  # only here: a computed Y_R needs a pivoted QR
+
+            _, _, piv = qr(P0, pivoting=True)
             self.reaction_selection = tuple(sorted(int(i) for i in piv[:n_r]))
             sel = list(self.reaction_selection)
             self._Y_R = projector[:, sel] if n_r else ca.SX(6, 0)

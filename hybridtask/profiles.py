@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import ruckig
-import scipy.interpolate
 from numpy.typing import NDArray
 
 from hybridtask.errors import TaskFileError
@@ -86,7 +85,13 @@ class _Segments(_Sampler):
 class _Table(_Sampler):
     def __init__(self, t: NDArray[np.float64], v: NDArray[np.float64], smooth: bool) -> None:
         self.t, self.v = t, v
-        self.spline = scipy.interpolate.CubicSpline(t, v) if smooth and len(t) > 2 else None
+        self.spline = None
+        if smooth and len(t) > 2:
+            from scipy.interpolate import (
+                CubicSpline,  # only here: scipy.interpolate is slow to import
+            )
+
+            self.spline = CubicSpline(t, v)
 
     def __call__(self, t: float, after_end: bool) -> ProfileSample:
         if after_end:
