@@ -26,12 +26,12 @@ from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import ForwardDynamics
 from hybridtask.errors import HybridTaskError, TaskFileError
 from hybridtask.hybrid_control import ControlOutput
-from hybridtask.integration import State, Work, kernel_evaluator, project, zoh_step
+from hybridtask.integration import State, Work
 from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
-from hybridtask.kernels import ControlKernelOutput, CoupledKernels
+from hybridtask.kernels import ControlKernelOutput
 from hybridtask.log import McapLogWriter
 from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
-from hybridtask.robot import RobotModel, RobotTerms
+from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
@@ -130,8 +130,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
     init = system.require_initial_state()
     red = task.task.redundancy
     objective = objective or red.objective
-    kernels = CoupledKernels(env_model, robot.n, profiles.motion_mask, objective)
-    evaluate = kernel_evaluator(system, kernels)
+    kernels = SampleKernels(system, profiles.motion_mask, objective)
     qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
     posture = _posture(task, init.q)
     constraints = ContactConstraints(task.checks.constraints, env_model)
@@ -148,33 +147,34 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
     bias = np.zeros(env_model.e)
     zeros_n = np.zeros(robot.n)
     for i, ref in enumerate(reference_trajectory(profiles, env_model, forces=False)):
-        rt = robot.terms(x.q, x.qdot)
         qdd_ref = (red.posture_kp * (posture - x.q) - red.posture_kd * x.qdot
                    if objective == "posture" else zeros_n)
         lam_profile = np.nan_to_num(ref.lambda_A_profile)
-        ctl = kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
-                              lam_profile, ref.lambda_R, qdd_ref)
+        ctl, at = kernels.control(x, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
+                                  lam_profile, ref.lambda_R, qdd_ref)
         env = env_model.terms(x.s, x.sdot)
         finite_Q = bool(np.all(np.isfinite(ctl.Q)))
-        conditioning = (_conditioning(rt.J, ctl.Q, env.Y_R) if finite_Q else
-                        {"sigma_min_J": float(np.linalg.svd(rt.J, compute_uv=False)[-1]),
+        J = at["J"]
+        conditioning = (_conditioning(J, ctl.Q, env.Y_R) if finite_Q else
+                        {"sigma_min_J": float(np.linalg.svd(J, compute_uv=False)[-1]),
                          "cond_Q": math.inf})
         if not (finite_Q and np.all(np.isfinite(ctl.u)) and np.all(np.isfinite(ctl.rhs))):
             raise CompileStoppedError(ref.t, conditioning, "the inverse dynamics is singular: Q "
                                       "(24b) is not invertible (jamming, Remark 7, or a "
                                       "singular arm)")
         solution = solve_torques(qp, ctl)
-        first = evaluate_with(kernels, robot, rt, x, solution.u)
         last = i == samples - 1
-        step = zoh_step(evaluate, x, solution.u, h, method=method, first=first)
+        step = kernels.step(x, solution.u, h)
         if not all(np.all(np.isfinite(a)) for a in step.state):
             raise CompileStoppedError(ref.t, conditioning, "the coupled dynamics (25) are "
                                       "singular over this sample (jamming, Remark 7, or a "
                                       "singular arm)")
         fd = step.start
+        pose = pin.SE3(at["rotation"], at["position"])
         checks = {
-            "coupling_residual": system.coupling_residual(rt, env),
-            "velocity_residual": system.velocity_residual(rt, env, x.qdot, x.sdot),
+            "coupling_residual": float(np.linalg.norm(
+                pin.log6(pose.actInv(pin.SE3(env.rotation, env.position))).vector)),
+            "velocity_residual": float(np.linalg.norm(J @ x.qdot - env.T @ x.sdot)),
             "qp_solved": 1.0 if solution.solved else 0.0,
             "qp_equality_residual": solution.equality_residual,
             "torque_limit_ratio": float(np.max(np.abs(solution.u) / robot.effort_limit)),
@@ -196,17 +196,8 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
                                 ctl.F, solution)
         yield CompiledSample(ref.t, x, ref, control, fd, checks, None if last else step.work)
         if not last:
-            mean = (step.state.sdot - x.sdot) / h
-            bias = np.where(tracked_s, ctl.sddot - mean, 0.0)
-            x = project(system, step.state)
-
-
-def evaluate_with(kernels: CoupledKernels, robot: RobotModel, rt: RobotTerms, x: State,
-                  u: Array) -> tuple[ForwardDynamics, tuple[float, float, float, float]]:
-    """The first stage of a step from Pinocchio terms already computed at x."""
-    fd, power = kernels.forward(rt, x.s, x.sdot, u)
-    return fd, (float(u @ x.qdot), float(x.qdot @ (robot.damping * x.qdot)), float(power[0]),
-                float(power[1]))
+            bias = np.where(tracked_s, ctl.sddot - step.mean_sddot, 0.0)
+            x = step.state
 
 
 def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:

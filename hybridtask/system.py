@@ -93,10 +93,16 @@ class ContactSystem:
         mid = 0.5 * (self.robot.lower + self.robot.upper)
         q_seed = np.asarray(seed, dtype=float) if seed is not None else mid
         ik = self.robot.inverse_kinematics(target, q_seed)
+        q, residual = ik.q, ik.residual
+        if ik.converged:  # polish the damped least squares by undamped Gauss–Newton steps
+            polished, polished_residual = self.robot.project_to_pose(q, target, tol=1e-15)
+            inside = np.all((polished >= self.robot.lower) & (polished <= self.robot.upper))
+            if polished_residual < residual and inside:
+                q, residual = polished, polished_residual
         et = env.terms(s0, sd0)
-        qd0 = self.robot.velocity_from_contact(ik.q, et.T @ sd0)
-        rt = self.robot.terms(ik.q, qd0)
-        return InitialState(ik.q, qd0, s0.copy(), sd0.copy(), ik.residual, ik.iterations,
+        qd0 = self.robot.velocity_from_contact(q, et.T @ sd0)
+        rt = self.robot.terms(q, qd0)
+        return InitialState(q, qd0, s0.copy(), sd0.copy(), residual, ik.iterations,
                             self.velocity_residual(rt, et, qd0, sd0), ik.converged, q_seed)
 
     def require_initial_state(self) -> InitialState:

@@ -1,0 +1,174 @@
+"""One compiled function per stage of a sample: the hybrid law, and a whole integration step.
+
+:mod:`hybridtask.kernels` takes the robot's terms from Pinocchio (called from Python) and
+costs several Python round trips per sample. Here the robot's terms are CasADi expressions
+too (:mod:`hybridtask.robot_symbolic`), so
+
+- :meth:`SampleKernels.control` is the hybrid law (33)/(39) at a state: robot terms,
+  environment terms, m, Q, the mix of (14b), the right side and the closed-form torques;
+- :meth:`SampleKernels.step` is one zero-order-hold RK4 step of (26)–(29) with its work
+  terms and the restoration of the coupling (one Gauss–Newton step on Γ(s) − k(q), then
+  J q̇ = T ṡ), ending at the next sample's state;
+
+each a single call into CasADi (compiled to C when gcc is there). Tests assert they equal
+the step-by-step path (Pinocchio + :mod:`hybridtask.kernels` + :mod:`hybridtask.integration`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hybridtask.coupled import ForwardDynamics
+from hybridtask.integration import State, Work
+from hybridtask.kernels import ControlKernelOutput, CoupledKernels
+from hybridtask.robot_symbolic import compiled_function, symbolic_robot_function
+from hybridtask.system import ContactSystem
+
+__all__ = ["SampleKernels", "StepOutput"]
+
+Array = NDArray[np.float64]
+
+
+class StepOutput(NamedTuple):
+    """One step: the next sample's state (coupling restored) and what the step did."""
+
+    state: State
+    start: ForwardDynamics  # at the step's start, under u
+    work: Work
+    mean_sddot: Array  # (ṡ(t + h) − ṡ(t)) / h, the step's mean acceleration
+
+
+def _least_norm(J: ca.SX, v: ca.SX) -> ca.SX:
+    if J.shape[0] == J.shape[1]:
+        return ca.solve(J, v)
+    return ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T), v))
+
+
+def _vee(W: ca.SX) -> ca.SX:
+    S = 0.5 * (W - W.T)
+    return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
+
+
+class _Call:
+    """Evaluate a one-input, one-output dense CasADi function in place (not re-entrant)."""
+
+    def __init__(self, fn: ca.Function, sizes: list[int]) -> None:
+        self.fn = fn
+        self.arg = np.zeros(fn.nnz_in(0))
+        self.res = np.zeros(fn.nnz_out(0))
+        self._buffer, self._eval = fn.buffer()
+        self._buffer.set_arg(0, memoryview(self.arg))  # type: ignore[call-arg, arg-type]
+        self._buffer.set_res(0, memoryview(self.res))  # type: ignore[call-arg, arg-type]
+        self.bounds = np.cumsum([0, *sizes])
+
+    def __call__(self, *inputs: ArrayLike) -> list[Array]:
+        np.concatenate([np.ravel(x) for x in inputs], out=self.arg)
+        self._eval()
+        res = self.res.copy()
+        return [res[a:b] for a, b in zip(self.bounds[:-1], self.bounds[1:], strict=True)]
+
+
+class SampleKernels:
+    """The fused per-sample functions for one system, mode mix and objective."""
+
+    def __init__(self, system: ContactSystem, motion_mask: ArrayLike, objective: str, *,
+                 compile_c: bool = True) -> None:
+        robot, env = system.robot, system.environment
+        n, e, k, d = robot.n, env.e, env.k, env.d
+        self.n, self.e, self.k, self.d = n, e, k, d
+        self.coupled = CoupledKernels(env, n, motion_mask, objective)
+        rob = symbolic_robot_function(robot.model, robot.frame_id, robot.damping)
+        sym = env.symbolic_terms()
+        env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol],
+                             [sym.T, sym.position, sym.rotation])
+        control_fn = self.coupled._control.function
+        forward_fn = self.coupled._forward.function
+        D = ca.DM(np.asarray(robot.damping, dtype=float))
+
+        def robot_in(q: ca.SX, qd: ca.SX, s: ca.SX, sd: ca.SX) -> list[ca.SX]:
+            B, nv, J, Jdq, _, _ = rob(q, qd)
+            return [ca.vec(B), nv, ca.vec(J), Jdq, s, sd]
+
+        q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+        s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
+        # -- the hybrid law at (q, q̇, s, ṡ), plus J, k(q) and T for the checks
+        extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
+                 ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
+                 ca.SX.sym("qdd_ref", n)]
+        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra))
+        _, _, J0, _, p0, R0 = rob(q, qd)
+        T0, pG, RG = env_fn(s, sd)
+        outs = [ctl, ca.vec(J0), p0, ca.vec(R0), ca.vec(T0), pG, ca.vec(RG)]
+        self._control_sizes = [int(o.numel()) for o in outs]
+        self._ctl_layout = [(o if o[1] > 1 else (o[0],))
+                            for o in self.coupled._control.shapes]
+        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra)],
+                         [ca.densify(ca.vertcat(*outs))], {"cse": True})
+        self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
+
+        # -- one RK4 step with u held, work terms, coupling restored
+        u, h = ca.SX.sym("u", n), ca.SX.sym("h")
+
+        def stage(xq: ca.SX, xqd: ca.SX, xs: ca.SX, xsd: ca.SX) -> tuple[ca.SX, ...]:
+            out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd), u))
+            qdd, sdd = out[:n], out[n:n + e]
+            lam = out[n + e:n + e + 6 - k]
+            F = out[n + e + 6 - k:n + e + 12 - k]
+            power = ca.vertcat(ca.dot(u, xqd), ca.dot(xqd, D * xqd), out[-2], out[-1])
+            return qdd, sdd, lam, F, power
+
+        a1, b1, lam1, F1, p1 = stage(q, qd, s, sd)
+        q2, qd2, s2, sd2 = q + h / 2 * qd, qd + h / 2 * a1, s + h / 2 * sd, sd + h / 2 * b1
+        a2, b2, _, _, p2 = stage(q2, qd2, s2, sd2)
+        q3, qd3, s3, sd3 = q + h / 2 * qd2, qd + h / 2 * a2, s + h / 2 * sd2, sd + h / 2 * b2
+        a3, b3, _, _, p3 = stage(q3, qd3, s3, sd3)
+        q4, qd4, s4, sd4 = q + h * qd3, qd + h * a3, s + h * sd3, sd + h * b3
+        a4, b4, _, _, p4 = stage(q4, qd4, s4, sd4)
+        q_new = q + h / 6 * (qd + 2 * qd2 + 2 * qd3 + qd4)
+        qd_new = qd + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+        s_new = s + h / 6 * (sd + 2 * sd2 + 2 * sd3 + sd4)
+        sd_new = sd + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
+        work = h / 6 * (p1 + 2 * p2 + 2 * p3 + p4)
+        # restore k(q) = Γ(s): one Gauss–Newton step on the world-frame pose error
+        _, _, J_new, _, p_k, R_k = rob(q_new, qd_new)
+        T_new, p_G, R_G = env_fn(s_new, sd_new)
+        error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
+        q_p = q_new + _least_norm(J_new, error)
+        _, _, J_p, _, _, _ = rob(q_p, qd_new)
+        qd_p = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new) - ca.mtimes(J_p, qd_new))
+        outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h]
+        self._step_sizes = [int(o.numel()) for o in outs]
+        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h)],
+                         [ca.densify(ca.vertcat(*outs))],
+                         {"cse": True})
+        self._step = _Call(compiled_function(fn) if compile_c else fn, self._step_sizes)
+
+    def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
+                kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
+                qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
+        """The hybrid law at x; also J, k(q) and Γ(s), T(s) there (for the checks)."""
+        ctl, J, p, R, T, pG, RG = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref,
+                                                sddot_ref, (kp, kd), lambda_A, lambda_R,
+                                                qddot_ref)
+        parts, j = [], 0
+        for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):
+            block = ctl[j:j + size]
+            parts.append(block.reshape(shape, order="F") if len(shape) == 2 else block)
+            j += size
+        n, e = self.n, self.e
+        return ControlKernelOutput(*parts), {
+            "J": J.reshape((6, n), order="F"), "position": p,
+            "rotation": R.reshape((3, 3), order="F"), "T": T.reshape((6, e), order="F"),
+            "gamma_position": pG, "gamma_rotation": RG.reshape((3, 3), order="F")}
+
+    def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
+        """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
+        q, qd, s, sd, qdd, sdd, lam, F, work, mean = self._step(x.q, x.qdot, x.s, x.sdot, u,
+                                                                 (h,))
+        d = self.d
+        return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
+                          Work(*work.tolist()), mean)
