@@ -8,7 +8,7 @@ its worst value over the samples and the time of that worst value.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from hybridtask.errors import Location, UnknownNameError
@@ -126,17 +126,24 @@ class CheckTracker:
         tol = self.tolerances[name]
         return math.isnan(value) or (value > tol if self._bound(name) == "max" else value < tol)
 
-    def update(self, name: str, value: float, t: float | None = None, detail: str = "") -> None:
-        """Record ``value`` of check ``name`` at time ``t``; NaN counts as worst."""
+    def update(self, name: str, value: float, t: float | None = None,
+               detail: str | Callable[[], str] = "") -> None:
+        """Record ``value`` of check ``name`` at time ``t``; NaN counts as worst.
+
+        ``detail`` may be a callable: it is only evaluated when the value is kept.
+        """
         old = self._worst.get(name)
         worse = (old is None or math.isnan(value) or
                  (value > old[0] if self._bound(name) == "max" else value < old[0]))
         if old is not None and math.isnan(old[0]):
             worse = False
+        first = name not in self._first_failure and self._fails(name, value)
+        if (worse or first) and callable(detail):
+            detail = detail()
         if worse:
-            self._worst[name] = (float(value), t, detail)
-        if name not in self._first_failure and self._fails(name, value):
-            self._first_failure[name] = (t, detail)
+            self._worst[name] = (float(value), t, str(detail))
+        if first:
+            self._first_failure[name] = (t, str(detail))
 
     def results(self) -> list[CheckResult]:
         """Every recorded check with pass/fail, in the order first recorded."""

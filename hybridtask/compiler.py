@@ -257,10 +257,8 @@ class _EnergyAccount:
 
 
 def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
-    out = {}
-    for name, placement in system.robot.link_placements(x.q).items():
-        out[name] = (placement.translation.tolist(),
-                     pin.Quaternion(placement.rotation).coeffs().tolist(), "world")
+    """Every robot link, C, and Γ(s) as ``environment_contact``, in ``world``, for /tf."""
+    out = {name: (p, quat, "world") for name, p, quat in system.robot.link_poses(x.q)}
     env = system.environment_pose(x.s)
     out["environment_contact"] = (env.translation.tolist(),
                                   pin.Quaternion(env.rotation).coeffs().tolist(), "world")
@@ -310,7 +308,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                     peak[over], peak_t[over] = np.abs(ctrl.u)[over], t
                     for name, value in sample.checks.items():
                         scaled = value / lam_scale if name == "lambda_tracking" else value
-                        tracker.update(name, scaled, t, _detail(name, sample, system))
+                        tracker.update(name, scaled, t, _DetailOf(name, sample, system))
                     compiled = i + 1
                     if sample.work is not None:
                         energy.add(sample.work)
@@ -379,6 +377,16 @@ def _force_scale(profiles: TaskProfiles) -> float:
     times = np.linspace(0.0, profiles.duration, min(profiles.samples, 2001))
     peaks = [float(np.max(np.abs(p.values(times)[:, 0]))) for p in profiles.force.values()]
     return max([1.0, *peaks])
+
+
+class _DetailOf:
+    """The detail of a check at a sample, computed only if the tracker keeps it."""
+
+    def __init__(self, name: str, sample: CompiledSample, system: ContactSystem) -> None:
+        self.args = (name, sample, system)
+
+    def __call__(self) -> str:
+        return _detail(*self.args)
 
 
 def _detail(name: str, sample: CompiledSample, system: ContactSystem) -> str:

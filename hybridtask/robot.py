@@ -115,6 +115,7 @@ class RobotModel:
         "_frame_id",
         "_frame_name",
         "_joint_names",
+        "_links",
         "_lower",
         "_model",
         "_n",
@@ -146,6 +147,7 @@ class RobotModel:
     _urdf_text: str
     _velocity: NDArray[np.float64]
     _zeros: NDArray[np.float64]
+    _links: tuple[tuple[str, int], ...]
 
     def __init__(self) -> None:
         raise TypeError("use RobotModel.from_spec(...) or RobotModel.from_urdf(...)")
@@ -372,6 +374,8 @@ class RobotModel:
         self._urdf_path = path
         self._urdf_text = text
         self._zeros = np.zeros(n)
+        self._links = tuple((f.name, i) for i, f in enumerate(model.frames)
+                            if f.type == pin.FrameType.BODY or i == frame_id)
         self._upper_mask = np.triu(np.ones((n, n), dtype=bool))
         return self
 
@@ -531,10 +535,18 @@ class RobotModel:
         q = self._vec(q, "q")
         model, data = self._model, self._data
         pin.framesForwardKinematics(model, data, q)
-        out = {}
-        for i, frame in enumerate(model.frames):
-            if frame.type == pin.FrameType.BODY or i == self._frame_id:
-                out[frame.name] = data.oMf[i].copy()
+        return {name: data.oMf[i].copy() for name, i in self._links}
+
+    def link_poses(self, q: ArrayLike) -> list[tuple[str, list[float], list[float]]]:
+        """(name, position [m], quaternion x, y, z, w) of every link and of C at q, for /tf."""
+        q = self._vec(q, "q")
+        model, data = self._model, self._data
+        pin.framesForwardKinematics(model, data, q)
+        out = []
+        for name, i in self._links:
+            M = data.oMf[i]
+            out.append((name, M.translation.tolist(),
+                        pin.Quaternion(M.rotation).coeffs().tolist()))
         return out
 
     def project_to_pose(

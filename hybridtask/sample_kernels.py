@@ -16,6 +16,7 @@ the step-by-step path (Pinocchio + :mod:`hybridtask.kernels` + :mod:`hybridtask.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import NamedTuple
 
 import casadi as ca
@@ -40,6 +41,7 @@ class StepOutput(NamedTuple):
     start: ForwardDynamics  # at the step's start, under u
     work: Work
     mean_sddot: Array  # (ṡ(t + h) − ṡ(t)) / h, the step's mean acceleration
+    drift: float  # ‖(Γ(s) − k(q))‖ (position; rotation vector) left by the step, restored
 
 
 def _least_norm(J: ca.SX, v: ca.SX) -> ca.SX:
@@ -76,7 +78,7 @@ class SampleKernels:
     """The fused per-sample functions for one system, mode mix and objective."""
 
     def __init__(self, system: ContactSystem, motion_mask: ArrayLike, objective: str, *,
-                 compile_c: bool = True) -> None:
+                 compile_c: bool = True, with_control: bool = True) -> None:
         robot, env = system.robot, system.environment
         n, e, k, d = robot.n, env.e, env.k, env.d
         self.n, self.e, self.k, self.d = n, e, k, d
@@ -96,6 +98,14 @@ class SampleKernels:
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
         # -- the hybrid law at (q, q̇, s, ṡ), plus J, k(q) and T for the checks
+        if with_control:
+            self._build_control(rob, env_fn, control_fn, robot_in, q, qd, s, sd, compile_c)
+        self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, compile_c)
+
+    def _build_control(self, rob: ca.Function, env_fn: ca.Function, control_fn: ca.Function,
+                       robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
+                       sd: ca.SX, compile_c: bool) -> None:
+        n, e, d = self.n, self.e, self.d
         extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
                  ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
                  ca.SX.sym("qdd_ref", n)]
@@ -110,7 +120,11 @@ class SampleKernels:
                          [ca.densify(ca.vertcat(*outs))], {"cse": True})
         self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
 
-        # -- one RK4 step with u held, work terms, coupling restored
+    def _build_step(self, rob: ca.Function, env_fn: ca.Function, forward_fn: ca.Function,
+                    robot_in: Callable[..., list[ca.SX]], D: ca.DM, q: ca.SX, qd: ca.SX,
+                    s: ca.SX, sd: ca.SX, compile_c: bool) -> None:
+        """One RK4 step with u held, its work terms, the coupling restored."""
+        n, e, k = self.n, self.e, self.k
         u, h = ca.SX.sym("u", n), ca.SX.sym("h")
 
         def stage(xq: ca.SX, xqd: ca.SX, xs: ca.SX, xsd: ca.SX) -> tuple[ca.SX, ...]:
@@ -140,7 +154,8 @@ class SampleKernels:
         q_p = q_new + _least_norm(J_new, error)
         _, _, J_p, _, _, _ = rob(q_p, qd_new)
         qd_p = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new) - ca.mtimes(J_p, qd_new))
-        outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h]
+        drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
+        outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
         fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h)],
                          [ca.densify(ca.vertcat(*outs))],
@@ -152,8 +167,8 @@ class SampleKernels:
                 qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
         """The hybrid law at x; also J, k(q) and Γ(s), T(s) there (for the checks)."""
         ctl, J, p, R, T, pG, RG = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref,
-                                                sddot_ref, (kp, kd), lambda_A, lambda_R,
-                                                qddot_ref)
+                                                sddot_ref, np.array([kp, kd]), lambda_A,
+                                                lambda_R, qddot_ref)
         parts, j = [], 0
         for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):
             block = ctl[j:j + size]
@@ -167,8 +182,8 @@ class SampleKernels:
 
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
-        q, qd, s, sd, qdd, sdd, lam, F, work, mean = self._step(x.q, x.qdot, x.s, x.sdot, u,
-                                                                 (h,))
+        q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift = self._step(
+            x.q, x.qdot, x.s, x.sdot, u, np.array([h]))
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
-                          Work(*work.tolist()), mean)
+                          Work(*work.tolist()), mean, float(drift[0]))

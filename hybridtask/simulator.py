@@ -32,11 +32,12 @@ from hybridtask.compiler import (
     solve_torques,
 )
 from hybridtask.errors import TaskFileError, UnknownNameError
-from hybridtask.integration import State, kernel_evaluator, project, zoh_step
+from hybridtask.integration import State, kernel_evaluator, zoh_step
 from hybridtask.inverse_dynamics import TorqueQP
 from hybridtask.kernels import CoupledKernels
 from hybridtask.log import McapLogWriter, log_arrays, read_log
 from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
@@ -245,6 +246,8 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     x = State(init.q, init.qdot, init.s, init.sdot)
     plant_kernels = CoupledKernels(env_p, robot_p.n, profiles.motion_mask, "min_torque")
     evaluate = kernel_evaluator(plant, plant_kernels)
+    fused = (SampleKernels(plant, profiles.motion_mask, "min_torque", with_control=False)
+             if options.drift_control else None)
     h = 1.0 / profiles.rate
     hs = h / options.substeps
     torques = (_torque_source(nominal_task, options, profiles)
@@ -314,15 +317,18 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
             if i == n_samples - 1:
                 break
             for j in range(options.substeps):
-                step = zoh_step(evaluate, x, u, hs, method="rk4", first=first if j == 0 else None)
-                work += np.array(step.work)
-                abs_contact += abs(step.work.contact)
-                abs_input += abs(step.work.input)
-                x = step.state
-                env_x = env_p.terms(x.s, x.sdot)
-                coupling = plant.coupling_residual(robot_p.terms(x.q, x.qdot), env_x)
-                if options.drift_control:
-                    x = project(plant, x)
+                if fused is not None:  # RK4 step and drift control in one compiled call
+                    out = fused.step(x, u, hs)
+                    x, step_work, coupling = out.state, out.work, out.drift
+                else:
+                    step = zoh_step(evaluate, x, u, hs, method="rk4",
+                                    first=first if j == 0 else None)
+                    x, step_work = step.state, step.work
+                    coupling = plant.coupling_residual(robot_p.terms(x.q, x.qdot),
+                                                       env_p.terms(x.s, x.sdot))
+                work += np.array(step_work)
+                abs_contact += abs(step_work.contact)
+                abs_input += abs(step_work.input)
             if hybrid is not None:
                 fd_meas, _ = evaluate(x, u)  # the wrench at the sample, under the torque held
                 env_n = nominal.environment.terms(x.s, x.sdot)
