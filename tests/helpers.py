@@ -5,7 +5,9 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from typer.testing import CliRunner, Result
 
+from hybridtask.cli import app
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile.spec import Task
 
@@ -40,3 +42,20 @@ def consistent_state(system: ContactSystem, rng: np.random.Generator, spread: fl
 
 def rebuild(task: Task) -> ContactSystem:
     return build_system(task)
+
+
+def cli_invoke(*args: object) -> Result:
+    """``hybridtask ARGS`` through typer's CliRunner."""
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def cli_output(result: Result) -> str:
+    """stdout and stderr, whichever way this typer version captures them."""
+    text = result.output
+    try:
+        stderr = result.stderr
+    except ValueError:  # stderr not captured separately
+        stderr = ""
+    if stderr and stderr not in text:
+        text += stderr
+    return text

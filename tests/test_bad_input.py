@@ -23,9 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner, Result
-
-from hybridtask.cli import app
+from helpers import cli_invoke as _invoke
+from helpers import cli_output as _output
+from typer.testing import Result
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = Path(__file__).resolve().parent / "bad_tasks"
@@ -202,20 +202,6 @@ EXPECT: dict[str, Expect] = {
 }
 
 
-def _invoke(*args: str) -> Result:
-    return CliRunner().invoke(app, list(args))
-
-
-def _output(result: Result) -> str:
-    """stdout and stderr, whichever way this typer version captures them."""
-    text = result.output
-    try:
-        stderr = result.stderr
-    except ValueError:  # stderr not captured separately
-        stderr = ""
-    if stderr and stderr not in text:
-        text += stderr
-    return text
 
 
 def _no_crash(result: Result, text: str, *, nan_ok: bool = False) -> None:

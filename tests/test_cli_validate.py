@@ -15,10 +15,11 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from typer.testing import CliRunner, Result
+from helpers import cli_invoke as _invoke
+from helpers import cli_output as _output
+from typer.testing import Result
 
 from hybridtask import __version__
-from hybridtask.cli import app
 from hybridtask.robot import RobotModel
 from hybridtask.taskfile.spec import Transform
 from hybridtask.validate_task import ValidationReport, validate_task
@@ -28,20 +29,6 @@ TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
 ARM6 = ROOT / "tasks" / "robots" / "arm6.urdf"
 
 
-def _invoke(*args: str) -> Result:
-    return CliRunner().invoke(app, list(args))
-
-
-def _output(result: Result) -> str:
-    """stdout and stderr, whichever way this typer version captures them."""
-    text = result.output
-    try:
-        stderr = result.stderr
-    except ValueError:  # stderr not captured separately
-        stderr = ""
-    if stderr and stderr not in text:
-        text += stderr
-    return text
 
 
 def _clean(result: Result) -> str:
