@@ -50,6 +50,8 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("sigma_min_TD_YA", "min", 1e-9, "", "σ_min(T_DᵀY_A): active forces do work (20)"),
     _d("BE_min_eigenvalue", "min", 1e-12, "", "smallest eigenvalue of B_E (10b)"),
     _d("environment_solvable", "min", 1.0, "", "(14b) solvable for the mix of modes (1 yes, 0 no)"),
+    _d("damping_sample_ratio", "max", 0.5, "",
+       "h·λ_max(B⁻¹D): the fastest joint-damping mode against the sample period (ZOH)"),
     _d("mode_mismatch", "max", 1e-6, "N or N·m", "|λ_A from (36) − λ_A profile| where both given"),
     _d("path_ik_residual", "max", 1e-9, "", "IK residual along the task (reachability)"),
     _d("joint_limit_margin", "min", 0.0, "rad", "distance to the nearest joint position limit"),

@@ -176,6 +176,9 @@ def validate_task(source: str | Path | Task) -> ValidationReport:
     tracker.update("coupling_residual", system.coupling_residual(rt, et), 0.0)
     jam = jamming(rt, et, terms.coupled)
     environment_checks(tracker, et, env_model.k, 0.0)
+    rates = np.linalg.eigvals(np.linalg.solve(rt.B, np.diag(system.robot.damping))).real
+    tracker.update("damping_sample_ratio", float(np.max(rates, initial=0.0)) / profiles.rate,
+                   0.0, "raise task.rate or give the rotor inertia (robot.armature)")
     try:
         if init.converged:
             _check_along_task(system, profiles, tracker, init.q)
