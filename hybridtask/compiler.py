@@ -149,7 +149,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
     for i, ref in enumerate(reference_trajectory(profiles, env_model, forces=False)):
         qdd_ref = (red.posture_kp * (posture - x.q) - red.posture_kd * x.qdot
                    if objective == "posture" else zeros_n)
-        lam_profile = np.nan_to_num(ref.lambda_A_profile)
+        lam_profile = np.where(profiles.motion_mask, 0.0, ref.lambda_A_profile)
         ctl, at = kernels.control(x, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
                                   lam_profile, ref.lambda_R, qdd_ref)
         env = env_model.terms(x.s, x.sdot)
@@ -165,7 +165,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: st
         solution = solve_torques(qp, ctl)
         last = i == samples - 1
         step = kernels.step(x, solution.u, h)
-        if not all(np.all(np.isfinite(a)) for a in step.state):
+        if not step.finite:
             raise CompileStoppedError(ref.t, conditioning, "the coupled dynamics (25) are "
                                       "singular over this sample (jamming, Remark 7, or a "
                                       "singular arm)")

@@ -8,6 +8,7 @@ spline for motion (so acceleration exists), linear for forces.
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections.abc import Mapping
@@ -68,14 +69,14 @@ class _Segments(_Sampler):
 
     def __init__(self, starts: list[float], trajectories: list[ruckig.Trajectory],
                  final: float) -> None:
-        self.starts = np.array(starts)
+        self.starts = list(starts)
         self.trajectories = trajectories
         self.final = final
 
     def __call__(self, t: float, after_end: bool) -> ProfileSample:
         if after_end or not self.trajectories:
             return ProfileSample(self.final, 0.0, 0.0)
-        i = max(int(np.searchsorted(self.starts, t, side="right")) - 1, 0)
+        i = max(bisect.bisect_right(self.starts, t) - 1, 0)
         traj = self.trajectories[i]
         tau = min(t - self.starts[i], traj.duration)
         p, v, a = traj.at_time(tau)

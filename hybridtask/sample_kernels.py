@@ -16,6 +16,7 @@ the step-by-step path (Pinocchio + :mod:`hybridtask.kernels` + :mod:`hybridtask.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -42,6 +43,7 @@ class StepOutput(NamedTuple):
     work: Work
     mean_sddot: Array  # (ṡ(t + h) − ṡ(t)) / h, the step's mean acceleration
     drift: float  # ‖(Γ(s) − k(q))‖ (position; rotation vector) left by the step, restored
+    finite: bool  # every output finite (else the model is singular over the step)
 
 
 def _least_norm(J: ca.SX, v: ca.SX) -> ca.SX:
@@ -65,13 +67,16 @@ class _Call:
         self._buffer, self._eval = fn.buffer()
         self._buffer.set_arg(0, memoryview(self.arg))  # type: ignore[call-arg, arg-type]
         self._buffer.set_res(0, memoryview(self.res))  # type: ignore[call-arg, arg-type]
-        self.bounds = np.cumsum([0, *sizes])
+        bounds = np.cumsum([0, *sizes]).tolist()
+        self.slices = [slice(a, b) for a, b in itertools.pairwise(bounds)]
+        self.finite = True
 
     def __call__(self, *inputs: ArrayLike) -> list[Array]:
-        np.concatenate([np.ravel(x) for x in inputs], out=self.arg)
+        np.concatenate(inputs, out=self.arg)  # type: ignore[arg-type]  # 1-D arrays
         self._eval()
-        res = self.res.copy()
-        return [res[a:b] for a, b in zip(self.bounds[:-1], self.bounds[1:], strict=True)]
+        res = self.res.copy()  # one copy; the blocks are views of it
+        self.finite = bool(np.isfinite(res).all())
+        return [res[sl] for sl in self.slices]
 
 
 class SampleKernels:
@@ -186,4 +191,4 @@ class SampleKernels:
             x.q, x.qdot, x.s, x.sdot, u, np.array([h]))
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
-                          Work(*work.tolist()), mean, float(drift[0]))
+                          Work(*work.tolist()), mean, float(drift[0]), self._step.finite)
