@@ -199,9 +199,9 @@ def render_compile(result: CompileResult) -> None:
 @app.command(name="compile")
 def compile_cmd(
     file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="The MCAP file to write "
-                                                "(default: the task's name + .mcap beside it).")
-                      ] = None,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", help="The MCAP file to write (default: the task file with .mcap "
+        "instead of .yaml).")] = None,
     rate: Annotated[float | None, typer.Option("--rate", help="Sample rate [Hz] (default: "
                                                "the task's).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
