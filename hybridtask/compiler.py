@@ -265,6 +265,55 @@ def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], l
     return out
 
 
+class _CompileRun:
+    """What compile accumulates over the samples: checks, peaks, energy, the log."""
+
+    def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
+                 output: Path | None) -> None:
+        self.system, self.profiles, self.tracker, self.output = system, profiles, tracker, output
+        n = system.robot.n
+        self.peak, self.peak_t = np.zeros(n), np.zeros(n)
+        self.lam_scale = _force_scale(profiles)
+        self.energy: _EnergyAccount | None = None
+        self.writer: McapLogWriter | None = None
+        self.last: CompiledSample | None = None
+        self.samples = 0
+
+    def add(self, sample: CompiledSample) -> None:
+        """Account for one sample (and stream it to the log)."""
+        system = self.system
+        if self.energy is None:
+            self.energy = _EnergyAccount(system, sample.state)
+        if self.writer is None and self.output is not None:
+            self.writer = _open_log(self.output, system, sample)
+        t, u = sample.t, np.abs(sample.control.u)
+        over = u > self.peak
+        self.peak[over], self.peak_t[over] = u[over], t
+        for name, value in sample.checks.items():
+            scaled = value / self.lam_scale if name == "lambda_tracking" else value
+            self.tracker.update(name, scaled, t, _DetailOf(name, sample, system))
+        if sample.work is not None:
+            self.energy.add(sample.work)
+        if self.writer is not None:
+            _write(self.writer, system, sample)
+        self.last = sample
+        self.samples += 1
+
+    def completed(self) -> None:
+        """The energy balance of the whole task (SPEC §10)."""
+        assert self.energy is not None and self.last is not None
+        r_robot, r_env = self.energy.residuals(self.last.state)
+        self.tracker.update("energy_balance_robot", r_robot, None)
+        if self.system.environment.d:
+            self.tracker.update("energy_balance_environment", r_env, None)
+        self.tracker.update("compile_completed", 1.0, None)
+
+    def stopped(self, stop: CompileStoppedError) -> None:
+        for name, value in stop.checks.items():
+            self.tracker.update(name, value, stop.t)
+        self.tracker.update("compile_completed", 0.0, stop.t, stop.reason)
+
+
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, method: str = "rk4", objective: str | None = None,
                  progress: Progress | None = None) -> CompileResult:
@@ -272,8 +321,8 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     start = time.perf_counter()
     task = source if isinstance(source, Task) else load_task(Path(source))
     system = build_system(task)
-    env_model, robot = system.environment, system.robot
-    profiles = task_profiles(task, env_model)
+    robot = system.robot
+    profiles = task_profiles(task, system.environment)
     if rate is not None:
         if not (rate > 0 and math.isfinite(rate)):
             raise TaskFileError(None, f"the rate must be positive, got {rate} Hz")
@@ -283,61 +332,34 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                                   [c.name for c in task.checks.constraints])
     if not task.checks.torque_limits:
         tolerances["torque_limit_ratio"] = math.inf
-    tracker = CheckTracker(tolerances)
     if output is not None:
         prepare_folder(Path(output))
-    n = robot.n
-    peak, peak_t = np.zeros(n), np.zeros(n)
-    lam_scale = _force_scale(profiles)
-    energy: _EnergyAccount | None = None
-    writer: McapLogWriter | None = None
-    sample: CompiledSample | None = None
-    compiled = 0
+    run = _CompileRun(system, profiles, CheckTracker(tolerances),
+                      None if output is None else Path(output))
     try:
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
-                for i, sample in enumerate(compile_samples(system, profiles, method=method,
-                                                           objective=objective)):
-                    if energy is None:
-                        energy = _EnergyAccount(system, sample.state)
-                    if writer is None and output is not None:
-                        writer = _open_log(Path(output), system, sample)
-                    t, ctrl = sample.t, sample.control
-                    over = np.abs(ctrl.u) > peak
-                    peak[over], peak_t[over] = np.abs(ctrl.u)[over], t
-                    for name, value in sample.checks.items():
-                        scaled = value / lam_scale if name == "lambda_tracking" else value
-                        tracker.update(name, scaled, t, _DetailOf(name, sample, system))
-                    compiled = i + 1
-                    if sample.work is not None:
-                        energy.add(sample.work)
-                    if writer is not None:
-                        _write(writer, system, sample)
+                for sample in compile_samples(system, profiles, method=method,
+                                              objective=objective):
+                    run.add(sample)
                     if progress is not None:
-                        progress(i + 1, profiles.samples)
-                assert energy is not None and sample is not None
-                r_robot, r_env = energy.residuals(sample.state)
-                tracker.update("energy_balance_robot", r_robot, None)
-                if env_model.d:
-                    tracker.update("energy_balance_environment", r_env, None)
-                tracker.update("compile_completed", 1.0, None)
+                        progress(run.samples, profiles.samples)
+                run.completed()
             except CompileStoppedError as stop:
-                for name, value in stop.checks.items():
-                    tracker.update(name, value, stop.t)
-                tracker.update("compile_completed", 0.0, stop.t, stop.reason)
+                run.stopped(stop)
         result = CompileResult(
-            task=task.name, output=None if writer is None else str(output),
-            samples=compiled, duration=profiles.duration, rate=profiles.rate,
-            joint_names=robot.joint_names, peak_torque=peak, peak_torque_time=peak_t,
-            effort_limit=robot.effort_limit.copy(), checks=tracker.results(),
+            task=task.name, output=None if run.writer is None else str(output),
+            samples=run.samples, duration=profiles.duration, rate=profiles.rate,
+            joint_names=robot.joint_names, peak_torque=run.peak, peak_torque_time=run.peak_t,
+            effort_limit=robot.effort_limit.copy(), checks=run.tracker.results(),
             elapsed=time.perf_counter() - start)
-        if writer is not None:
-            writer.close({**result.reproducible_dict(), "input_sha256": _sha256(task.source)})
+        if run.writer is not None:
+            run.writer.close({**result.reproducible_dict(), "input_sha256": _sha256(task.source)})
         return result
     except BaseException:
-        if writer is not None:
-            writer.abort()
+        if run.writer is not None:
+            run.writer.abort()
         raise
 
 
