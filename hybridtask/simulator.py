@@ -207,6 +207,128 @@ class _HybridController:
         return solve_torques(self.qp, ctl).u
 
 
+def _plant_task(nominal: Task, options: SimulationOptions) -> Task:
+    """The plant: the nominal task with --set/--scale and the damping scale applied."""
+    plant = perturbed_task(nominal, options.set, options.scale)
+    if options.robot_damping_scale != 1.0:
+        damping = build_system(nominal).robot.damping * options.robot_damping_scale
+        plant = dataclasses.replace(plant, robot=dataclasses.replace(
+            plant.robot, damping=tuple(float(x) for x in damping)))
+    return plant
+
+
+class _Plant:
+    """The simulated system: its initial state, and RK4 steps with the torques held."""
+
+    def __init__(self, system: ContactSystem, profiles: TaskProfiles,
+                 options: SimulationOptions) -> None:
+        self.system, self.options = system, options
+        env = system.environment
+        # The plant starts where the task starts: IK to Γ(s₀) (the same q₀ unless Γ's own
+        # parameters were perturbed).
+        init = system.require_initial_state()
+        if env.d:
+            eig = float(np.linalg.eigvalsh(env.terms(init.s, init.sdot).B_E).min())
+            if not eig > 0:
+                changed = sorted({*options.set, *options.scale})
+                raise TaskFileError(None, f"the plant's environment inertia B_E is not "
+                                    f"positive definite at s₀ (smallest eigenvalue {eig:.3g}) "
+                                    f"after --set/--scale of {', '.join(changed) or 'nothing'}")
+        self.x0 = State(init.q, init.qdot, init.s, init.sdot)
+        kernels = CoupledKernels(env, system.robot.n, profiles.motion_mask, "min_torque")
+        self.evaluate = kernel_evaluator(system, kernels)
+        self.fused = (SampleKernels(system, profiles.motion_mask, "min_torque",
+                                    with_control=False) if options.drift_control else None)
+
+    def advance(self, x: State, u: Array, h: float) -> tuple[State, Array, float]:
+        """``substeps`` RK4 steps over h [s]: the new state, their work, the last drift."""
+        hs = h / self.options.substeps
+        work, coupling = np.zeros(4), 0.0
+        robot, env = self.system.robot, self.system.environment
+        for _ in range(self.options.substeps):
+            if self.fused is not None:  # RK4 step and drift control in one compiled call
+                out = self.fused.step(x, u, hs)
+                x, step_work, coupling = out.state, out.work, out.drift
+            else:
+                step = zoh_step(self.evaluate, x, u, hs, method="rk4")
+                x, step_work = step.state, step.work
+                coupling = self.system.coupling_residual(robot.terms(x.q, x.qdot),
+                                                         env.terms(x.s, x.sdot))
+            work += np.array(step_work)
+        return x, work, coupling
+
+
+class _Record:
+    """The time series and checks of a simulation, and its MCAP log."""
+
+    KEYS = ("t", "s", "s_des", "sdot", "lam", "lam_des", "u", "q", "qdot", "F", "coupling",
+            "energy", "energy_residual")
+
+    def __init__(self, plant: _Plant, nominal: ContactSystem, profiles: TaskProfiles,
+                 tracker: CheckTracker, log: Path | None) -> None:
+        self.plant, self.nominal, self.tracker, self.log = plant, nominal, tracker, log
+        env = plant.system.environment
+        self.rows: dict[str, list[Array]] = {key: [] for key in self.KEYS}
+        self.motion_driven = np.concatenate((np.ones(env.k, dtype=bool), profiles.motion_mask))
+        self.force_driven = np.concatenate((~profiles.motion_mask,
+                                            np.ones(6 - env.e, dtype=bool)))
+        self.work = np.zeros(4)
+        self.abs_contact = self.abs_input = 0.0
+        self.E0 = _energies(plant.system, plant.x0)
+        self.writer: McapLogWriter | None = None
+
+    def add_work(self, work: Array) -> None:
+        self.work += work
+        self.abs_contact += abs(work[2])
+        self.abs_input += abs(work[0])
+
+    def sample(self, ref: ReferenceSample, x: State, u: Array, coupling: float) -> None:
+        """Record the plant at a control sample (its dynamics under the torque applied)."""
+        system = self.plant.system
+        robot, env = system.robot, system.environment
+        fd, _ = self.plant.evaluate(x, u)
+        lam = np.concatenate((fd.lambda_A, fd.lambda_R))
+        lam_des = np.concatenate((ref.lambda_A_profile, ref.lambda_R))
+        E = _energies(system, x)
+        w = self.work
+        residual = (w[0] - (E[0] - self.E0[0]) - w[1] - w[2], w[2] - (E[1] - self.E0[1]) - w[3])
+        for key, value in (("t", ref.t), ("s", x.s), ("s_des", ref.s), ("sdot", x.sdot),
+                           ("lam", lam), ("lam_des", lam_des), ("u", u), ("q", x.q),
+                           ("qdot", x.qdot), ("F", fd.F), ("coupling", coupling),
+                           ("energy", w.copy()), ("energy_residual", np.array(residual))):
+            self.rows[key].append(np.asarray(value, dtype=float))
+        checks = {
+            "coupling_residual": coupling,
+            "velocity_residual": system.velocity_residual(
+                robot.terms(x.q, x.qdot), env.terms(x.s, x.sdot), x.qdot, x.sdot),
+            "torque_limit_ratio": float(np.max(np.abs(u) / robot.effort_limit)),
+            "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[self.motion_driven],
+                                           initial=0.0)),
+            "sim_lambda_tracking": float(np.max(np.abs(lam - np.nan_to_num(lam_des))[
+                self.force_driven], initial=0.0)),
+        }
+        for name, value in checks.items():
+            self.tracker.update(name, value, ref.t)
+        if self.log is not None:
+            del checks["velocity_residual"]
+            desired = desired_values(self.nominal, ref, ref.lambda_A)
+            if self.writer is None:
+                self.writer = open_log(self.log, system, tuple(checks), tuple(desired))
+            self.writer.write_sample(
+                ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(system, x),
+                s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
+                lambda_R=fd.lambda_R, desired=desired, checks=checks)
+
+    def energy_checks(self) -> None:
+        """The energy balance over the whole simulation (SPEC §10)."""
+        res = self.rows["energy_residual"][-1]
+        self.tracker.update("energy_balance_robot", abs(res[0]) / max(
+            self.abs_contact + self.abs_input, 1e-12), None)
+        if self.plant.system.environment.d:
+            self.tracker.update("energy_balance_environment",
+                                abs(res[1]) / max(self.abs_contact, 1e-12), None)
+
+
 def simulate_task(source: str | Path | Task, options: SimulationOptions = SimulationOptions(),
                   *, progress: Progress | None = None, log: Path | None = None
                   ) -> SimulationResult:
@@ -218,154 +340,73 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     if options.substeps < 1:
         raise TaskFileError(None, f"substeps must be ≥ 1, got {options.substeps}")
     nominal_task = source if isinstance(source, Task) else load_task(Path(source))
-    plant_task = perturbed_task(nominal_task, options.set, options.scale)
-    if options.robot_damping_scale != 1.0:
-        damping = build_system(nominal_task).robot.damping * options.robot_damping_scale
-        plant_task = dataclasses.replace(plant_task, robot=dataclasses.replace(
-            plant_task.robot, damping=tuple(float(x) for x in damping)))
+    plant_task = _plant_task(nominal_task, options)
     nominal = build_system(nominal_task)
-    plant = build_system(plant_task)
     profiles = task_profiles(nominal_task, nominal.environment)
     if options.duration is not None:
         if not options.duration > 0:
             raise TaskFileError(None, f"--duration must be positive, got {options.duration}")
         profiles = dataclasses.replace(profiles, duration=float(options.duration))
-    env_p, robot_p = plant.environment, plant.robot
-    e, d, k = env_p.e, env_p.d, env_p.k
-    # The plant starts where the nominal task starts: the same q₀ (its coupling holds for
-    # the plant too, as perturbations change dynamics, not geometry, unless Γ's
-    # parameters are changed: then q₀ is solved again for the plant).
-    init = plant.require_initial_state()
-    if env_p.d:
-        eig = float(np.linalg.eigvalsh(env_p.terms(init.s, init.sdot).B_E).min())
-        if not eig > 0:
-            changed = sorted({*options.set, *options.scale})
-            raise TaskFileError(None, f"the plant's environment inertia B_E is not positive "
-                                f"definite at s₀ (smallest eigenvalue {eig:.3g}) after "
-                                f"--set/--scale of {', '.join(changed) or 'nothing'}")
-    x = State(init.q, init.qdot, init.s, init.sdot)
-    plant_kernels = CoupledKernels(env_p, robot_p.n, profiles.motion_mask, "min_torque")
-    evaluate = kernel_evaluator(plant, plant_kernels)
-    fused = (SampleKernels(plant, profiles.motion_mask, "min_torque", with_control=False)
-             if options.drift_control else None)
-    h = 1.0 / profiles.rate
-    hs = h / options.substeps
+    plant = _Plant(build_system(plant_task), profiles, options)
     torques = (_torque_source(nominal_task, options, profiles)
                if options.controller == "feedforward" else None)
     hybrid = _HybridController(nominal, profiles) if options.controller == "hybrid" else None
-    tolerances = check_tolerances(nominal_task.checks.tolerances,
-                                  nominal_task.checks.tolerance_locations,
-                                  [c.name for c in nominal_task.checks.constraints])
-    tracker = CheckTracker(tolerances)
-    n_samples = profiles.samples
-    rows: dict[str, list[Array]] = {key: [] for key in (
-        "t", "s", "s_des", "sdot", "lam", "lam_des", "u", "q", "qdot", "F", "coupling",
-        "energy", "energy_residual")}
-    work = np.zeros(4)
-    E0 = _energies(plant, x)
-    abs_contact = abs_input = 0.0
-    lam_meas = np.zeros(6 - k)
-    coupling = 0.0
-    motion_driven = np.concatenate((np.ones(k, dtype=bool), profiles.motion_mask))
-    force_driven = np.concatenate((~profiles.motion_mask, np.ones(6 - e, dtype=bool)))
-    writer: McapLogWriter | None = None
+    tracker = CheckTracker(check_tolerances(nominal_task.checks.tolerances,
+                                            nominal_task.checks.tolerance_locations,
+                                            [c.name for c in nominal_task.checks.constraints]))
     if log is not None:
         prepare_folder(log)
+    record = _Record(plant, nominal, profiles, tracker, log)
+    h = 1.0 / profiles.rate
+    x, coupling = plant.x0, 0.0
+    lam_meas = np.zeros(6 - plant.system.environment.k)
     try:
         for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
-                                                         forces=log is not None)):
+                                                     forces=log is not None)):
             if hybrid is not None:
                 u = hybrid(x, ref, lam_meas, h)
             else:
                 assert torques is not None
                 u = next(torques)
-            first = evaluate(x, u)
-            fd = first[0]
-            lam_now = np.concatenate((fd.lambda_A, fd.lambda_R))
-            env_now = env_p.terms(x.s, x.sdot)
-            E = _energies(plant, x)
-            residual = (work[0] - (E[0] - E0[0]) - work[1] - work[2],
-                        work[2] - (E[1] - E0[1]) - work[3])
-            for key, value in (("t", ref.t), ("s", x.s), ("s_des", ref.s), ("sdot", x.sdot),
-                               ("lam", lam_now), ("u", u), ("q", x.q), ("qdot", x.qdot),
-                               ("F", fd.F), ("coupling", coupling), ("energy", work.copy()),
-                               ("energy_residual", np.array(residual))):
-                rows[key].append(np.asarray(value, dtype=float))
-            rows["lam_des"].append(np.concatenate((ref.lambda_A_profile, ref.lambda_R)))
-            tracker.update("coupling_residual", coupling, ref.t)
-            tracker.update("velocity_residual", plant.velocity_residual(
-                robot_p.terms(x.q, x.qdot), env_now, x.qdot, x.sdot), ref.t)
-            tracker.update("torque_limit_ratio", float(np.max(np.abs(u) / robot_p.effort_limit)),
-                           ref.t)
-            tracker.update("sim_s_tracking", float(np.max(np.abs(x.s - ref.s)[motion_driven],
-                                                          initial=0.0)), ref.t)
-            lam_err = np.abs(lam_now - np.nan_to_num(rows["lam_des"][-1]))[force_driven]
-            tracker.update("sim_lambda_tracking", float(np.max(lam_err, initial=0.0)), ref.t)
-            if log is not None:
-                checks = {"coupling_residual": coupling,
-                          "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[motion_driven],
-                                                         initial=0.0)),
-                          "sim_lambda_tracking": float(np.max(lam_err, initial=0.0)),
-                          "torque_limit_ratio": float(np.max(np.abs(u) / robot_p.effort_limit))}
-                desired = desired_values(nominal, ref, ref.lambda_A)
-                if writer is None:
-                    writer = open_log(log, plant, tuple(checks), tuple(desired))
-                writer.write_sample(
-                    ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(plant, x),
-                    s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
-                    lambda_R=fd.lambda_R, desired=desired, checks=checks)
-            if i == n_samples - 1:
+            record.sample(ref, x, u, coupling)
+            if i == profiles.samples - 1:
                 break
-            for j in range(options.substeps):
-                if fused is not None:  # RK4 step and drift control in one compiled call
-                    out = fused.step(x, u, hs)
-                    x, step_work, coupling = out.state, out.work, out.drift
-                else:
-                    step = zoh_step(evaluate, x, u, hs, method="rk4",
-                                    first=first if j == 0 else None)
-                    x, step_work = step.state, step.work
-                    coupling = plant.coupling_residual(robot_p.terms(x.q, x.qdot),
-                                                       env_p.terms(x.s, x.sdot))
-                work += np.array(step_work)
-                abs_contact += abs(step_work.contact)
-                abs_input += abs(step_work.input)
+            x, work, coupling = plant.advance(x, u, h)
+            record.add_work(work)
             if hybrid is not None:
-                fd_meas, _ = evaluate(x, u)  # the wrench at the sample, under the torque held
-                env_n = nominal.environment.terms(x.s, x.sdot)
-                Y = np.column_stack((env_n.Y_A, env_n.Y_R))
-                # the controller's force measurement: λ of the plant's wrench seen through the
-                # nominal model's Y = [Y_A Y_R] at the measured s
-                lam_meas = np.asarray(np.linalg.lstsq(Y, fd_meas.F, rcond=None)[0], dtype=float)
+                lam_meas = _measured_lambda(plant, nominal, x, u)
             if progress is not None:
-                progress(i + 1, n_samples)
-        if writer is not None:
-            writer.close({"task": nominal_task.name, "controller": options.controller,
-                          "checks": [c.to_dict() for c in tracker.results()]})
+                progress(i + 1, profiles.samples)
+        if record.writer is not None:
+            record.writer.close({"task": nominal_task.name, "controller": options.controller,
+                                 "checks": [c.to_dict() for c in tracker.results()]})
     except BaseException:
-        if writer is not None:
-            writer.abort()
+        if record.writer is not None:
+            record.writer.abort()
         raise
-    arrays = {key: np.array(v) for key, v in rows.items()}
-    scale = max(abs_contact, 1e-12)
-    res = arrays["energy_residual"][-1]
-    tracker.update("energy_balance_robot", abs(res[0]) / max(abs_contact + abs_input, 1e-12),
-                   None)
-    if d:
-        tracker.update("energy_balance_environment", abs(res[1]) / scale, None)
+    record.energy_checks()
+    arrays = {key: np.array(v) for key, v in record.rows.items()}
+    env_p, robot_p = plant.system.environment, plant.system.robot
     return SimulationResult(
-        task=nominal_task.name, controller=options.controller, t=arrays["t"], s=arrays["s"],
-        s_des=arrays["s_des"], sdot=arrays["sdot"], lam=arrays["lam"],
-        lam_des=arrays["lam_des"], u=arrays["u"], q=arrays["q"], qdot=arrays["qdot"],
-        F=arrays["F"], coupling=arrays["coupling"], energy=arrays["energy"],
-        energy_residual=arrays["energy_residual"], checks=tracker.results(),
-        coordinate_names=env_p.names, force_names=env_p.force_names,
-        motion_driven=motion_driven, force_driven=force_driven,
-        joint_names=robot_p.joint_names, effort_limit=robot_p.effort_limit.copy(),
-        parameters=dict(plant_task.parameters), nominal_parameters=dict(nominal_task.parameters),
+        task=nominal_task.name, controller=options.controller, **arrays,
+        checks=tracker.results(), coordinate_names=env_p.names,
+        force_names=env_p.force_names, motion_driven=record.motion_driven,
+        force_driven=record.force_driven, joint_names=robot_p.joint_names,
+        effort_limit=robot_p.effort_limit.copy(), parameters=dict(plant_task.parameters),
+        nominal_parameters=dict(nominal_task.parameters),
         elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate,
-        extra={"work": work.tolist(), "energy_scale": scale,
+        extra={"work": record.work.tolist(), "energy_scale": max(record.abs_contact, 1e-12),
                "robot_damping_scale": options.robot_damping_scale},
     )
+
+
+def _measured_lambda(plant: _Plant, nominal: ContactSystem, x: State, u: Array) -> Array:
+    """The controller's force measurement: λ of the plant's wrench (under the torque held)
+    seen through the nominal model's Y = [Y_A Y_R] at the measured s."""
+    fd, _ = plant.evaluate(x, u)
+    env = nominal.environment.terms(x.s, x.sdot)
+    Y = np.column_stack((env.Y_A, env.Y_R))
+    return np.asarray(np.linalg.lstsq(Y, fd.F, rcond=None)[0], dtype=float)
 
 
 def _energies(system: ContactSystem, x: State) -> tuple[float, float]:
