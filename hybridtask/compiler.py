@@ -35,6 +35,7 @@ from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
+from hybridtask.validate_task import DAMPING_HINT, damping_sample_ratio
 
 __all__ = [
     "CompileResult",
@@ -336,6 +337,10 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         prepare_folder(Path(output))
     run = _CompileRun(system, profiles, CheckTracker(tolerances),
                       None if output is None else Path(output))
+    init = system.require_initial_state()
+    ratio = damping_sample_ratio(robot.mass_matrix(init.q), system, profiles.rate)
+    run.tracker.update("damping_sample_ratio", ratio, 0.0, DAMPING_HINT if ratio > tolerances[
+        "damping_sample_ratio"] else "")
     try:
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):

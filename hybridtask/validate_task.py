@@ -25,7 +25,7 @@ from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
-__all__ = ["ValidationReport", "validate_task"]
+__all__ = ["DAMPING_HINT", "ValidationReport", "damping_sample_ratio", "validate_task"]
 
 Array = NDArray[np.float64]
 ROBOT_PATH_POINTS = 100  # inverse kinematics along the task at about this many samples
@@ -89,6 +89,15 @@ class ValidationReport:
             "ik_residual": self.ik_residual, "elapsed": self.elapsed,
             "checks": [c.to_dict() for c in self.checks], "warnings": self.warnings,
         }
+
+
+DAMPING_HINT = "raise task.rate or give the rotor inertia (robot.armature)"
+
+
+def damping_sample_ratio(B: Array, system: ContactSystem, rate: float) -> float:
+    """h·λ_max(B⁻¹D): above ~1 the joint damping acts faster than a zero-order hold can."""
+    rates = np.linalg.eigvals(np.linalg.solve(B, np.diag(system.robot.damping))).real
+    return float(np.max(rates, initial=0.0)) / rate
 
 
 def _sigma_min(A: Array) -> float:
@@ -176,9 +185,9 @@ def validate_task(source: str | Path | Task) -> ValidationReport:
     tracker.update("coupling_residual", system.coupling_residual(rt, et), 0.0)
     jam = jamming(rt, et, terms.coupled)
     environment_checks(tracker, et, env_model.k, 0.0)
-    rates = np.linalg.eigvals(np.linalg.solve(rt.B, np.diag(system.robot.damping))).real
-    tracker.update("damping_sample_ratio", float(np.max(rates, initial=0.0)) / profiles.rate,
-                   0.0, "raise task.rate or give the rotor inertia (robot.armature)")
+    ratio = damping_sample_ratio(rt.B, system, profiles.rate)
+    tracker.update("damping_sample_ratio", ratio, 0.0,
+                   DAMPING_HINT if ratio > tracker.tolerances["damping_sample_ratio"] else "")
     try:
         if init.converged:
             _check_along_task(system, profiles, tracker, init.q)
