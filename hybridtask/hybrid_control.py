@@ -8,6 +8,10 @@ The environment's dynamics (14b) completes (λ_A, s̈_D), and u solves
     J B⁻¹ u = Q [λ_A; λ_R; s̈_K] − m            (33), which equals (39) on the same data,
 
 through the QP of :mod:`hybridtask.inverse_dynamics` that resolves (J B⁻¹)*.
+
+This is the readable reference implementation (numpy); compile and simulate evaluate the
+same law compiled (:mod:`hybridtask.kernels`, :mod:`hybridtask.sample_kernels`), and
+``tests/test_kernels.py`` asserts they agree.
 """
 
 from __future__ import annotations

@@ -5,7 +5,8 @@ implementation in numpy; evaluated per sample they cost ~80 µs in small-array o
 Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
 side of (33), the closed-form weighted least-norm torques of SPEC §7 and the forward
 dynamics (25)–(29) — are built once as CasADi expressions of (B, n, J, J̇q̇, s, ṡ, …) and
-evaluated in place on numpy buffers (~10 µs). Tests assert both agree to 1e-12.
+evaluated in place on numpy buffers (~10 µs). ``tests/test_kernels.py`` asserts both agree
+to 1e-10.
 """
 
 from __future__ import annotations
