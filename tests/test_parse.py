@@ -358,3 +358,12 @@ def test_schema_messages(tmp_path: Path) -> None:
     error = fail(tmp_path, BASE.replace("  frame: tool0\n", "  frame: tool0\n  damping: [-1]\n"))
     assert error.location is not None and error.location.path == "robot.damping[0]"
     assert "expected a number >= 0, got -1" in error.reason
+
+
+def test_every_check_is_documented() -> None:
+    """docs/task-format.md lists every check of the catalogue (names users put in tolerances)."""
+    from hybridtask.checks import CATALOGUE
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "task-format.md").read_text()
+    missing = [n for n in CATALOGUE if n != "constraint" and f"`{n}`" not in text]
+    assert not missing, missing
