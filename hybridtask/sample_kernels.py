@@ -102,12 +102,12 @@ class SampleKernels:
 
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
-        # -- the hybrid law at (q, q̇, s, ṡ), plus J, k(q) and T for the checks
+        # -- the hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks
         if with_control:
-            self._build_control(rob, env_fn, control_fn, robot_in, q, qd, s, sd, compile_c)
+            self._build_control(rob, control_fn, robot_in, q, qd, s, sd, compile_c)
         self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, compile_c)
 
-    def _build_control(self, rob: ca.Function, env_fn: ca.Function, control_fn: ca.Function,
+    def _build_control(self, rob: ca.Function, control_fn: ca.Function,
                        robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
                        sd: ca.SX, compile_c: bool) -> None:
         n, e, d = self.n, self.e, self.d
@@ -116,8 +116,7 @@ class SampleKernels:
                  ca.SX.sym("qdd_ref", n)]
         ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra))
         _, _, J0, _, p0, R0 = rob(q, qd)
-        T0, pG, RG = env_fn(s, sd)
-        outs = [ctl, ca.vec(J0), p0, ca.vec(R0), ca.vec(T0), pG, ca.vec(RG)]
+        outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
@@ -170,8 +169,8 @@ class SampleKernels:
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
                 qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
-        """The hybrid law at x; also J, k(q) and Γ(s), T(s) there (for the checks)."""
-        ctl, J, p, R, T, pG, RG = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref,
+        """The hybrid law at x; also J and k(q) there (for the checks)."""
+        ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref,
                                                 sddot_ref, np.array([kp, kd]), lambda_A,
                                                 lambda_R, qddot_ref)
         parts, j = [], 0
@@ -179,11 +178,9 @@ class SampleKernels:
             block = ctl[j:j + size]
             parts.append(block.reshape(shape, order="F") if len(shape) == 2 else block)
             j += size
-        n, e = self.n, self.e
         return ControlKernelOutput(*parts), {
-            "J": J.reshape((6, n), order="F"), "position": p,
-            "rotation": R.reshape((3, 3), order="F"), "T": T.reshape((6, e), order="F"),
-            "gamma_position": pG, "gamma_rotation": RG.reshape((3, 3), order="F")}
+            "J": J.reshape((6, self.n), order="F"), "position": p,
+            "rotation": R.reshape((3, 3), order="F")}
 
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
