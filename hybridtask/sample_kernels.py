@@ -170,9 +170,8 @@ class SampleKernels:
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
                 qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
         """The hybrid law at x; also J and k(q) there (for the checks)."""
-        ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref,
-                                                sddot_ref, np.array([kp, kd]), lambda_A,
-                                                lambda_R, qddot_ref)
+        ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref, sddot_ref,
+                                     np.array([kp, kd]), lambda_A, lambda_R, qddot_ref)
         parts, j = [], 0
         for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):
             block = ctl[j:j + size]
