@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.buffered import BufferedFunction
 from hybridtask.errors import TaskFileError
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
@@ -88,28 +89,6 @@ def _vee(omega_hat: ca.SX) -> ca.SX:
     return ca.vertcat(skew[2, 1], skew[0, 2], skew[1, 0])
 
 
-class _BufferedFunction:
-    """A CasADi function of one dense input evaluated in place on numpy buffers.
-
-    CasADi's own numpy conversion costs ~20 µs a call; its buffer interface ~1 µs.
-    Not re-entrant: one evaluation at a time per instance.
-    """
-
-    def __init__(self, fn: ca.Function) -> None:
-        self._arg = np.zeros(fn.nnz_in(0))
-        self._res = np.zeros(fn.nnz_out(0))
-        self._buffer, self._eval = fn.buffer()
-        self._buffer.set_arg(0, memoryview(self._arg))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
-        self._buffer.set_res(0, memoryview(self._res))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
-        self._split = len(self._arg) // 2
-
-    def __call__(self, s: ArrayLike, sdot: ArrayLike) -> NDArray[np.float64]:
-        self._arg[: self._split] = s
-        self._arg[self._split :] = sdot
-        self._eval()
-        return self._res.copy()  # callers slice views of this copy
-
-
 def _column(exprs: tuple[Expr, ...], symbols: Mapping[str, ca.SX]) -> ca.SX:
     return ca.vertcat(*[parse_expression(x, symbols) for x in exprs])
 
@@ -158,8 +137,8 @@ class EnvironmentModel:
             "environment_energy", [x],
             [ca.densify(ca.vertcat(self._K_E, self._P_E, self._dissipated_power))],
         )
-        self._terms_eval = _BufferedFunction(self._terms_fn)
-        self._energy_eval = _BufferedFunction(self._energy_fn)
+        self._terms_eval = BufferedFunction(self._terms_fn)
+        self._energy_eval = BufferedFunction(self._energy_fn)
 
     # -- construction -------------------------------------------------------------------------
 

@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.buffered import BufferedFunction
 from hybridtask.coupled import ForwardDynamics
 from hybridtask.environment import EnvironmentModel
 from hybridtask.robot import RobotTerms
@@ -54,17 +55,11 @@ class _Kernel:
         self.shapes = [o.shape for o in outputs]  # here every n×1 output is a vector
         fn = ca.Function(name, [ca.vertcat(*[ca.vec(i) for i in inputs])],
                          [ca.densify(ca.vertcat(*[ca.vec(o) for o in outputs]))])
-        self.arg = np.zeros(fn.nnz_in(0))
-        self.res = np.zeros(fn.nnz_out(0))
-        self._buffer, self._eval = fn.buffer()
-        self._buffer.set_arg(0, memoryview(self.arg))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
-        self._buffer.set_res(0, memoryview(self.res))  # type: ignore[call-arg, arg-type]  # SWIG merges (buffer, size)
         self.function = fn
+        self._call = BufferedFunction(fn)
 
     def __call__(self, *inputs: ArrayLike) -> list[Array]:
-        np.concatenate([np.ravel(x, order="F") for x in inputs], out=self.arg)
-        self._eval()
-        res = self.res.copy()  # one copy; the blocks below are views of it
+        res = self._call(*inputs)  # one copy; the blocks below are views of it
         out, j = [], 0
         for size, shape in zip(self.sizes, self.shapes, strict=True):
             block = res[j:j + size]

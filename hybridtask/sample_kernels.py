@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.buffered import BufferedFunction
 from hybridtask.coupled import ForwardDynamics
 from hybridtask.integration import State, Work
 from hybridtask.kernels import ControlKernelOutput, CoupledKernels
@@ -58,23 +59,17 @@ def _vee(W: ca.SX) -> ca.SX:
 
 
 class _Call:
-    """Evaluate a one-input, one-output dense CasADi function in place (not re-entrant)."""
+    """A buffered CasADi function whose output is split into blocks (views of one copy)."""
 
     def __init__(self, fn: ca.Function, sizes: list[int]) -> None:
         self.fn = fn
-        self.arg = np.zeros(fn.nnz_in(0))
-        self.res = np.zeros(fn.nnz_out(0))
-        self._buffer, self._eval = fn.buffer()
-        self._buffer.set_arg(0, memoryview(self.arg))  # type: ignore[call-arg, arg-type]
-        self._buffer.set_res(0, memoryview(self.res))  # type: ignore[call-arg, arg-type]
+        self._call = BufferedFunction(fn)
         bounds = np.cumsum([0, *sizes]).tolist()
         self.slices = [slice(a, b) for a, b in itertools.pairwise(bounds)]
         self.finite = True
 
     def __call__(self, *inputs: ArrayLike) -> list[Array]:
-        np.concatenate(inputs, out=self.arg)  # type: ignore[arg-type]  # 1-D arrays
-        self._eval()
-        res = self.res.copy()  # one copy; the blocks are views of it
+        res = self._call(*inputs)  # one copy; the blocks are views of it
         self.finite = bool(np.isfinite(res).all())
         return [res[sl] for sl in self.slices]
 
