@@ -36,7 +36,13 @@ def _figure(rows: int) -> tuple[plt.Figure, list[plt.Axes]]:
     return fig, list(axes[:, 0])
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _finish(fig: plt.Figure, axes: list[plt.Axes], title: str, path: Path) -> Path:
+    """Grid, title and time axis of every plot; save it as PNG and close it."""
+    for ax in axes:
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
     fig.savefig(path, dpi=_DPI)
     plt.close(fig)
     return path
@@ -54,11 +60,7 @@ def _plot_tracked(t: np.ndarray, actual: np.ndarray, desired: np.ndarray,
             ax.plot(t, desired[:, j], "--", label=label, lw=1.0)
         ax.set_ylabel(name)
         ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].set_title(title)
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, axes, title, path)
 
 
 def _plot_coordinates(r: SimulationResult, path: Path) -> Path:
@@ -84,11 +86,7 @@ def _plot_torques(r: SimulationResult, path: Path) -> Path:
         ax.set_ylabel(name.replace("_joint", ""), fontsize=8)
         ax.text(0.99, 0.85, f"peak {peak:.3g} / limit {lim:g} N·m", transform=ax.transAxes,
                 ha="right", fontsize=7)
-        ax.grid(alpha=0.3)
-    axes[0].set_title("joint torques u [N·m] (dotted: limits)")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, axes, "joint torques u [N·m] (dotted: limits)", path)
 
 
 def _positive(x: np.ndarray) -> np.ndarray:
@@ -108,12 +106,7 @@ def _plot_checks(r: SimulationResult, path: Path) -> Path:
         err = np.abs(r.lam - np.nan_to_num(r.lam_des))[:, fd]
         axes[2].semilogy(r.t, _positive(np.max(err, axis=1)), lw=1.0)
     axes[2].set_ylabel("max |λ − λ_des|")
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-    axes[0].set_title("checks over time (log scale)")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, axes, "checks over time (log scale)", path)
 
 
 def _plot_energy(r: SimulationResult, path: Path) -> Path:
@@ -129,12 +122,7 @@ def _plot_energy(r: SimulationResult, path: Path) -> Path:
                      lw=1.0)
     axes[1].set_ylabel("residual [J]")
     axes[1].legend(fontsize=8)
-    for ax in axes:
-        ax.grid(alpha=0.3, which="both")
-    axes[0].set_title("energy flows and balance (SPEC §10)")
-    axes[-1].set_xlabel("t [s]")
-    fig.tight_layout()
-    return _save(fig, path)
+    return _finish(fig, axes, "energy flows and balance (SPEC §10)", path)
 
 
 PLOTS = {
