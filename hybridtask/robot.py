@@ -25,9 +25,19 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
+from hybridtask.inputs import read_input
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
-__all__ = ["CONTACT_FRAME", "IKResult", "RobotModel", "RobotTerms", "transform_to_se3"]
+__all__ = [
+    "CONTACT_FRAME",
+    "MAX_URDF_BYTES",
+    "IKResult",
+    "RobotModel",
+    "RobotTerms",
+    "transform_to_se3",
+]
+
+MAX_URDF_BYTES = 8 << 20  # a robot description with inline geometry stays far below
 
 CONTACT_FRAME = "hybridtask_contact"
 """Name of the operational frame added to the Pinocchio model for the contact frame C."""
@@ -242,12 +252,12 @@ class RobotModel:
         seed: ArrayLike | None,
         where: Callable[[str], Location | None],
     ) -> RobotModel:
-        if not path.is_file():
-            raise RobotModelError(where("urdf"), f"URDF file not found: {path}")
+        raw = read_input(path, what="URDF file", limit=MAX_URDF_BYTES, location=where("urdf"),
+                         error=RobotModelError)
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as e:
-            raise RobotModelError(where("urdf"), f"cannot read URDF file {path}: {e}") from e
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise RobotModelError(where("urdf"), f"the URDF {path} is not valid UTF-8") from e
         try:
             model = pin.buildModelFromXML(text)
         except Exception as e:  # Pinocchio raises ValueError/RuntimeError/... on bad URDF

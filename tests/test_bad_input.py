@@ -137,7 +137,7 @@ EXPECT: dict[str, Expect] = {
     "parse_waypoint_time_too_short.yaml": E2(33, "task.motion.s_D.times[0]", "segment 1",
                                              "must take 0.5 s", "needs at least 2.69",
                                              at="0.5]"),
-    "parse_csv_missing.yaml": E2(35, "task.force.f_b.csv", "cannot read CSV file",
+    "parse_csv_missing.yaml": E2(35, "task.force.f_b.csv", "CSV file not found",
                                  "no_such_table.csv", at="no_such_table.csv"),
     "parse_duplicate_constraint.yaml": E2(39, "checks.constraints[1].name",
                                           "duplicate constraint name 'pushing'",

@@ -186,7 +186,7 @@ def test_missing_file(tmp_path: Path) -> None:
     with pytest.raises(TaskFileError) as info:
         load_document(missing)
     assert str(missing) in str(info.value)
-    assert "cannot read" in str(info.value)
+    assert "task file not found" in str(info.value)
 
 
 def test_invalid_utf8(tmp_path: Path) -> None:

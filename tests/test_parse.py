@@ -233,7 +233,7 @@ SUB = [  # (old, new, error class, words in the reason, field path, line needle)
     ("{waypoints: [0, 1]}", "{waypoints: [0, 1], samples: [[0, 1], [1, 1]]}", TaskFileError,
      "exactly one of the fields 'waypoints', 'samples', 'csv'", "task.motion.s_D", "samples"),
     ("{waypoints: [0, 1]}", "{csv: missing.csv}", TaskFileError,
-     "cannot read CSV file", "task.motion.s_D.csv", "csv"),
+     "CSV file not found", "task.motion.s_D.csv", "csv"),
     ("task:\n", "task:\n  rate: 0\n", TaskFileError,
      "expected a number > 0, got 0", "task.rate", "rate"),
     ("task:\n", "task:\n  redundancy: {objective: fast}\n", TaskFileError,
@@ -318,7 +318,7 @@ def test_yaml_errors_are_task_file_errors(tmp_path: Path) -> None:
     error = fail(tmp_path, BASE.replace("  frame: tool0\n", "  frame: tool0\n  frame: x\n"))
     assert "duplicate key 'frame'" in error.reason
     assert fail(tmp_path, BASE + "extra: !!python/object:os.system x\n").location is not None
-    with pytest.raises(TaskFileError, match="cannot read"):
+    with pytest.raises(TaskFileError, match="task file not found"):
         load_task(tmp_path / "absent.yaml")
 
 

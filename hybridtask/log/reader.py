@@ -28,6 +28,7 @@ from mcap.records import (
 from mcap.stream_reader import CRCValidationError, StreamReader
 
 from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
+from hybridtask.inputs import open_input
 from hybridtask.log.writer import SUMMARY_METADATA
 
 __all__ = ["LogContents", "log_arrays", "read_log", "summarize_log"]
@@ -70,7 +71,7 @@ def _fail(path: Path, e: BaseException) -> TaskFileError:
 
 @contextlib.contextmanager
 def _mapped(path: Path) -> Iterator[mmap.mmap]:
-    with open(path, "rb") as f:
+    with open_input(path, what="MCAP log", limit=None) as f:
         if os.fstat(f.fileno()).st_size == 0:
             raise ValueError("the file is empty")
         with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as buf:

@@ -19,6 +19,7 @@ from yaml.events import AliasEvent, MappingStartEvent, ScalarEvent, SequenceStar
 from yaml.nodes import MappingNode, Node, ScalarNode, SequenceNode
 
 from hybridtask.errors import Location, TaskFileError
+from hybridtask.inputs import read_input
 
 __all__ = [
     "MAX_ALIASES",
@@ -291,13 +292,7 @@ def load_text(text: str, path: str | Path = "<string>") -> Document:
 def load_document(path: str | Path) -> Document:
     """Read and parse the YAML file at ``path`` (bounded size, UTF-8)."""
     file = str(path)
-    try:
-        with open(path, "rb") as stream:
-            raw = stream.read(MAX_FILE_BYTES + 1)
-    except OSError as e:
-        raise TaskFileError(None, f"{file}: cannot read file: {e.strerror or e}") from e
-    if len(raw) > MAX_FILE_BYTES:
-        raise TaskFileError(None, f"{file}: file is larger than {MAX_FILE_BYTES} bytes")
+    raw = read_input(path, what="task file", limit=MAX_FILE_BYTES)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:

@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
 from hybridtask.errors import Location, TaskFileError
+from hybridtask.inputs import read_input
 from hybridtask.taskfile.expressions import as_expr
 from hybridtask.taskfile.loader import Document, FieldPath, format_path
 from hybridtask.taskfile.spec import ProfileSpec
 
 __all__ = ["MAX_CSV_BYTES", "build_profile", "read_csv_table"]
 
-MAX_CSV_BYTES = 64 << 20
+MAX_CSV_BYTES = 4 << 20  # about 200,000 rows; 35 bytes of memory per byte read
 
 
 def build_profile(doc: Document, path: FieldPath, name: str, data: dict[str, Any]) -> ProfileSpec:
@@ -100,20 +102,12 @@ def read_csv_table(
 ) -> tuple[Path, tuple[tuple[float, float], ...], list[Location]]:
     """Read a two-column CSV (t, value) named relative to the task file.
 
-    Returns the resolved path, the rows and each row's location in the CSV file. A first
+    Returns the absolute path, the rows and each row's location in the CSV file. A first
     non-numeric line is a header; blank lines and lines starting with ``#`` are skipped.
     """
     shown = str(doc.path.parent / value)
-    resolved = (doc.path.parent / Path(value)).resolve()
     field = format_path(path)
-    try:
-        with open(resolved, "rb") as stream:
-            raw = stream.read(MAX_CSV_BYTES + 1)
-    except OSError as e:
-        reason = e.strerror or str(e)
-        raise doc.error(path, f"cannot read CSV file '{shown}': {reason}") from e
-    if len(raw) > MAX_CSV_BYTES:
-        raise doc.error(path, f"CSV file '{shown}' is larger than {MAX_CSV_BYTES} bytes")
+    raw = read_input(shown, what="CSV file", limit=MAX_CSV_BYTES, location=doc.location(path))
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -147,7 +141,7 @@ def read_csv_table(
         where.append(Location(shown, number, 1, field))
     if len(rows) < 2:
         raise doc.error(path, f"CSV file '{shown}' needs at least 2 rows t,value, got {len(rows)}")
-    return resolved, tuple(rows), where
+    return Path(os.path.abspath(shown)), tuple(rows), where
 
 
 def _number(cell: str) -> float | None:
