@@ -14,7 +14,6 @@ import errno
 import os
 import stat
 from collections.abc import Iterator
-from pathlib import Path
 from typing import BinaryIO
 
 from hybridtask.errors import Location, TaskFileError
