@@ -6,8 +6,10 @@ Only this module prints; progress and errors go to stderr so stdout stays clean 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -23,6 +25,8 @@ from hybridtask import __version__
 from hybridtask.compiler import CompileResult, compile_task
 from hybridtask.errors import HybridTaskError, TaskFileError
 from hybridtask.log import summarize_log
+from hybridtask.reference import MAX_STEPS
+from hybridtask.taskfile import load_task
 from hybridtask.validate_task import ValidationReport, validate_task
 
 __all__ = ["app", "main"]
@@ -46,22 +50,63 @@ def _err() -> Console:
     return Console(stderr=True, highlight=False)
 
 
-def _run(fn: Callable[[], T]) -> T:
+# Control characters (C0, DEL, C1) and invisible format characters (bidirectional overrides,
+# zero-width joiners) from the input are shown escaped, never sent to the terminal.
+_UNPRINTABLE = {c: f"\\x{c:02x}" for c in (*range(0x20), *range(0x7F, 0xA0)) if c != 0x0A}
+_UNPRINTABLE.update({c: f"\\u{c:04x}" for c in (0x200B, 0x200C, 0x200D, 0x200E, 0x200F,
+                                                 *range(0x202A, 0x202F), *range(0x2066, 0x206A),
+                                                 0xFEFF)})
+
+
+def _text(value: object) -> str:
+    """``value`` as text safe for the terminal: control characters escaped, no markup."""
+    return escape(str(value).translate(_UNPRINTABLE))
+
+
+_KINDS = {2: "invalid input", 1: "failed", 3: "internal error"}
+
+
+def _error_dict(code: int, e: BaseException | str) -> dict[str, object]:
+    """The ``{"error": ...}`` object that ``--json`` prints when a command cannot finish."""
+    location = e.location if isinstance(e, TaskFileError) else None
+    reason = e.reason if isinstance(e, TaskFileError) else str(e)
+    if isinstance(e, Exception) and code == 3:
+        reason = f"{type(e).__name__}: {e}"
+    return {"error": {
+        "kind": _KINDS.get(code, "interrupted"), "exit_code": code,
+        "message": str(e) if isinstance(e, HybridTaskError) else reason,
+        "file": None if location is None else location.file,
+        "line": None if location is None else location.line,
+        "column": None if location is None else location.column,
+        "field": None if location is None or not location.path else location.path,
+        "reason": reason,
+    }}
+
+
+def _fail(code: int, e: BaseException | str, json_out: bool) -> typer.Exit:
+    """Report an error (stderr, and stdout as JSON with ``--json``); the exit to raise."""
+    label = {2: "error", 1: "failed"}.get(code, "internal error")
+    detail = f"{type(e).__name__}: {e}" if code == 3 else str(e)
+    hint = (" (set HYBRIDTASK_DEBUG=1 for the traceback and please report it)" if code == 3
+            else "")
+    _err().print(f"[bold red]{label}:[/] {_text(detail)}{hint}", soft_wrap=True)
+    if json_out:
+        print(json.dumps(_error_dict(code, e), indent=2, allow_nan=False, default=str))
+    return typer.Exit(code)
+
+
+def _run(fn: Callable[[], T], json_out: bool = False) -> T:
     """Call ``fn``; a hybridtask error becomes a one-line message and exit 2 (or 1)."""
     try:
         return fn()
     except TaskFileError as e:
-        _err().print(f"[bold red]error:[/] {escape(str(e))}", soft_wrap=True)
-        raise typer.Exit(2) from None
+        raise _fail(2, e, json_out) from None
     except HybridTaskError as e:
-        _err().print(f"[bold red]failed:[/] {escape(str(e))}", soft_wrap=True)
-        raise typer.Exit(1) from None
+        raise _fail(1, e, json_out) from None
     except Exception as e:  # a bug of ours: say so, no traceback unless asked for
         if os.environ.get("HYBRIDTASK_DEBUG"):
             raise
-        _err().print(f"[bold red]internal error:[/] {type(e).__name__}: {escape(str(e))} (set "
-                     "HYBRIDTASK_DEBUG=1 for the traceback and please report it)", soft_wrap=True)
-        raise typer.Exit(3) from None
+        raise _fail(3, e, json_out) from None
 
 
 def _version(value: bool) -> None:
@@ -103,7 +148,7 @@ def render_checks(console: Console, checks: list) -> None:
     for c in checks:
         table.add_row(c.name, _fmt(c.value), "≤" if c.bound == "max" else "≥",
                       _fmt(c.tolerance), "" if c.time is None else f"{c.time:.3f}",
-                      "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", escape(c.detail))
+                      "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", _text(c.detail))
     console.print(table)
 
 
@@ -111,11 +156,11 @@ def render_validation(report: ValidationReport) -> None:
     """The human summary of ``validate``."""
     out = _out()
     modes = ", ".join(f"{k}: {v}" for k, v in report.modes.items()) or "none (d = 0)"
-    out.print(f"[bold]{report.task}[/]  ({escape(report.path)})")
+    out.print(f"[bold]{_text(report.task)}[/]  ({_text(report.path)})")
     out.print(f"n = {report.n}  k = {report.k}  d = {report.d}  e = {report.e}  "
               f"h = rank[J T] = {report.h}  independent DOF n+e-h = {report.independent_dof}")
     out.print(f"coordinates: {', '.join(report.coordinates)}   dynamic modes: {modes}")
-    out.print(escape(f"forces: active [{', '.join(report.active)}]  reaction "
+    out.print(_text(f"forces: active [{', '.join(report.active)}]  reaction "
                      f"[{', '.join(report.reaction)}]"))
     out.print(f"duration {report.duration:g} s at {report.rate:g} Hz ({report.samples} samples)")
     out.print(f"q0 = {np.array2string(report.q0, precision=4, separator=', ')} "
@@ -139,10 +184,11 @@ def render_validation(report: ValidationReport) -> None:
 @app.command()
 def validate(
     file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
+    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Check a task file: well-formed, consistent, reachable, free of jamming."""
-    report = _run(lambda: validate_task(file))
+    report = _run(lambda: validate_task(file, max_steps=max_steps), json_out)
     if json_out:
         print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
     else:
@@ -181,7 +227,7 @@ def render_compile(result: CompileResult) -> None:
               f"{result.rate:g} Hz, compiled in {result.elapsed:.2f} s "
               f"({result.samples / max(result.elapsed, 1e-9):.0f} samples/s)")
     if result.output:
-        out.print(f"torques, states, wrenches and checks written to {escape(result.output)}")
+        out.print(f"torques, states, wrenches and checks written to {_text(result.output)}")
     table = Table(title="peak torques", title_justify="left")
     for col in ("joint", "peak |u| [N·m]", "at t [s]", "limit [N·m]", "of limit"):
         table.add_column(col, justify="left" if col == "joint" else "right")
@@ -204,12 +250,18 @@ def compile_cmd(
         "instead of .yaml).")] = None,
     rate: Annotated[float | None, typer.Option("--rate", help="Sample rate [Hz] (default: "
                                                "the task's).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
+    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
-    """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP."""
+    """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
+
+    /dev/null as the output writes no file.
+    """
     out = output if output is not None else file.with_suffix(".mcap")
     with _Progress("compiling", enabled=not json_out) as progress:
-        result = _run(lambda: compile_task(file, out, rate=rate, progress=progress))
+        result = _run(lambda: compile_task(file, out, rate=rate, force=force,
+                                           max_steps=max_steps, progress=progress), json_out)
     if json_out:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -223,31 +275,32 @@ def inspect(
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Summarize an MCAP log: topics, samples, attachments, checks (CRCs validated)."""
-    summary = _run(lambda: summarize_log(file))
+    summary = _run(lambda: summarize_log(file), json_out)
     if json_out:
         print(json.dumps(summary, indent=2, allow_nan=False, default=str))
         return
     out = _out()
-    out.print(f"[bold]{escape(str(file))}[/]  ({summary.get('library', '')})")
+    out.print(f"[bold]{_text(file)}[/]  ({_text(summary.get('library', ''))})")
     out.print(f"duration {summary.get('duration', 0):.3f} s")
     table = Table(title="topics", title_justify="left")
     table.add_column("topic")
     table.add_column("messages", justify="right")
     table.add_column("schema")
     for topic, info in summary.get("topics", {}).items():
-        table.add_row(topic, str(info.get("messages", "")), str(info.get("schema", "")))
+        table.add_row(_text(topic), _text(info.get("messages", "")),
+                      _text(info.get("schema", "")))
     out.print(table)
     attachments = summary.get("attachments", {})
     if attachments:
-        out.print("attachments: " + ", ".join(escape(str(a)) for a in attachments))
+        out.print("attachments: " + ", ".join(_text(a) for a in attachments))
     checks = summary.get("checks", {})
     if checks:
-        failed = [k for k, v in checks.items() if v != "pass"]
+        failed = [_text(k) for k, v in checks.items() if v != "pass"]
         out.print("checks: " + ("[green]all pass[/]" if not failed else
                                 "[bold red]failed: " + ", ".join(failed) + "[/]"))
 
 
-def _assignments(items: list[str], option: str) -> dict[str, float]:
+def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, float]:
     """``K=V`` strings into a mapping; a malformed one is an input error (exit 2)."""
     out: dict[str, float] = {}
     for item in items:
@@ -257,10 +310,15 @@ def _assignments(items: list[str], option: str) -> dict[str, float]:
                 raise ValueError
             out[name.strip()] = float(value)
         except ValueError:
-            _err().print(f"[bold red]error:[/] {option} {escape(item)}: expected NAME=NUMBER, "
-                         "e.g. m_c=1.2", soft_wrap=True)
-            raise typer.Exit(2) from None
+            error = TaskFileError(None, f"{option} {item}: expected NAME=NUMBER, e.g. m_c=1.2")
+            raise _fail(2, error, json_out) from None
     return out
+
+
+_MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may take; a longer "
+                   "run is refused before it starts.")
+_FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
+               "the run, never a device or folder).")
 
 
 @app.command()
@@ -285,25 +343,39 @@ def simulate(
                                                    "the coupling after each step.")] = False,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Report folder "
                                                 "(default: <task name>-simulation/ beside "
-                                                "the task).")] = None,
+                                                "the task; /dev/null: none).")] = None,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
+    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
-    from hybridtask.report import summary_of, write_report
+    from hybridtask.report import plan_report, summary_of, write_report
     from hybridtask.simulator import SimulationOptions, simulate_task
 
     options = SimulationOptions(
-        controller=controller, torques=torques, set=_assignments(set_ or [], "--set"),
-        scale=_assignments(scale or [], "--scale"), robot_damping_scale=damping_scale,
-        substeps=substeps, drift_control=not no_drift_control, duration=duration)
+        controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),
+        scale=_assignments(scale or [], "--scale", json_out), robot_damping_scale=damping_scale,
+        substeps=substeps, drift_control=not no_drift_control, duration=duration,
+        max_steps=max_steps)
+    task = _run(lambda: load_task(file), json_out)
     folder = output if output is not None else file.parent / f"{file.stem}-simulation"
-    with _Progress("simulating", enabled=not json_out) as progress:
-        result = _run(lambda: simulate_task(file, options, progress=progress,
-                                            log=folder / "simulation.mcap"))
-    paths = _run(lambda: write_report(result, folder))
+    inputs = (*task.input_files, *(() if torques is None else (torques,)))
+    plan = _run(lambda: plan_report(folder, inputs, force=force), json_out)
+    log = None if plan is None else folder / "simulation.mcap"
+    created = not folder.exists()
+    try:
+        with _Progress("simulating", enabled=not json_out) as progress:
+            result = _run(lambda: simulate_task(task, options, progress=progress, log=log,
+                                                force=force), json_out)
+        paths = {} if plan is None else _run(lambda: write_report(result, plan), json_out)
+    except BaseException:
+        if created:
+            _remove_if_empty(folder)
+        raise
     summary = summary_of(result)
     outputs = {name: str(path) for name, path in paths.items()}
-    outputs["simulation.mcap"] = str(folder / "simulation.mcap")
+    if log is not None:
+        outputs["simulation.mcap"] = str(log)
     summary["outputs"] = outputs
     if json_out:
         print(json.dumps(summary, indent=2, allow_nan=False))
@@ -320,14 +392,53 @@ def simulate(
             table.add_row(name, f"{v['max']:.4g}", f"{v['rms']:.4g}")
         out.print(table)
         render_checks(out, result.checks)
-        out.print(f"report: {escape(str(paths['report.html']))}")
+        if "report.html" in paths:
+            out.print(f"report: {_text(paths['report.html'])}")
         out.print("[green]all checks pass[/]" if result.passed else "[bold red]checks failed[/]")
     raise typer.Exit(0 if result.passed else 1)
 
 
+def _remove_if_empty(folder: Path) -> None:
+    """Remove a folder this run created, if nothing was written into it."""
+    with contextlib.suppress(OSError):
+        folder.rmdir()
+
+
+_SIGNALS: dict[int, str] = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM",
+                            signal.SIGHUP: "SIGHUP"}
+_received: list[int] = []
+
+
+def _interrupt(signum: int, _frame: object) -> None:
+    """SIGINT, SIGTERM and SIGHUP unwind like Ctrl-C, so every temporary file is removed."""
+    _received.append(signum)
+    raise KeyboardInterrupt
+
+
+# click's UsageError, whether typer vendors click or depends on it: BadParameter's base.
+_UsageError: type[Exception] = next(c for c in typer.BadParameter.__mro__
+                                    if c.__name__ == "UsageError")
+
+
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point: exit 130 on Ctrl-C (128 + N on signal N), 2 on bad usage."""
+    for sig in _SIGNALS:
+        signal.signal(sig, _interrupt)
+    json_out = "--json" in sys.argv[1:]
     try:
-        app()
-    except KeyboardInterrupt:
-        sys.exit(130)
+        code = app(standalone_mode=False)
+    except _UsageError as e:  # bad options: the same message as click's
+        if json_out:
+            print(json.dumps(_error_dict(2, e.format_message()), indent=2))  # type: ignore[attr-defined]
+        e.show()  # type: ignore[attr-defined]
+        code = 2
+    except (typer.Abort, KeyboardInterrupt):
+        code = 130
+    if _received or code == 130:
+        signum = _received[0] if _received else int(signal.SIGINT)
+        name = _SIGNALS.get(signum, str(signum))
+        _err().print(f"[bold red]interrupted[/] ({name}): no partial output is left")
+        if json_out:
+            print(json.dumps(_error_dict(128 + signum, f"interrupted by {name}"), indent=2))
+        code = 128 + signum
+    sys.exit(code if isinstance(code, int) else 0)

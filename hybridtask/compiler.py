@@ -12,7 +12,7 @@ from __future__ import annotations
 import hashlib
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import NamedTuple
@@ -24,13 +24,22 @@ from numpy.typing import NDArray
 from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import ForwardDynamics
-from hybridtask.errors import HybridTaskError, TaskFileError
+from hybridtask.errors import HybridTaskError
 from hybridtask.hybrid_control import ControlOutput
 from hybridtask.integration import State, Work
 from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
 from hybridtask.kernels import ControlKernelOutput
 from hybridtask.log import McapLogWriter
-from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.outputs import Output, make_folder, plan_output
+from hybridtask.reference import (
+    MAX_STEPS,
+    ReferenceSample,
+    TaskProfiles,
+    reference_trajectory,
+    require_work,
+    retimed,
+    task_profiles,
+)
 from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
@@ -46,7 +55,7 @@ __all__ = [
     "desired_values",
     "frames_of",
     "open_log",
-    "prepare_folder",
+    "plan_log",
     "solve_torques",
 ]
 
@@ -270,7 +279,7 @@ class _CompileRun:
     """What compile accumulates over the samples: checks, peaks, energy, the log."""
 
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                 output: Path | None) -> None:
+                 output: Output | None) -> None:
         self.system, self.profiles, self.tracker, self.output = system, profiles, tracker, output
         n = system.robot.n
         self.peak, self.peak_t = np.zeros(n), np.zeros(n)
@@ -317,26 +326,27 @@ class _CompileRun:
 
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, method: str = "rk4", objective: str | None = None,
+                 force: bool = False, max_steps: int = MAX_STEPS,
                  progress: Progress | None = None) -> CompileResult:
-    """Compile a task file into torques; write the MCAP log to ``output`` if given."""
+    """Compile a task file into torques; write the MCAP log to ``output`` if given.
+
+    ``output`` may replace only a regular file that is none of the task's inputs and that
+    hybridtask wrote (any regular file that is no input with ``force``); ``/dev/null``
+    writes nothing (see :mod:`hybridtask.outputs`). A run of more than ``max_steps``
+    samples is refused before it starts.
+    """
     start = time.perf_counter()
     task = source if isinstance(source, Task) else load_task(Path(source))
     system = build_system(task)
     robot = system.robot
-    profiles = task_profiles(task, system.environment)
-    if rate is not None:
-        if not (rate > 0 and math.isfinite(rate)):
-            raise TaskFileError(None, f"the rate must be positive, got {rate} Hz")
-        profiles = TaskProfiles(profiles.motion, profiles.force, profiles.modes,
-                                profiles.duration, float(rate))
+    profiles = retimed(task_profiles(task, system.environment), rate=rate)
+    require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)
     tolerances = check_tolerances(task.checks.tolerances, task.checks.tolerance_locations,
                                   [c.name for c in task.checks.constraints])
     if not task.checks.torque_limits:
         tolerances["torque_limit_ratio"] = math.inf
-    if output is not None:
-        prepare_folder(Path(output))
-    run = _CompileRun(system, profiles, CheckTracker(tolerances),
-                      None if output is None else Path(output))
+    target = None if output is None else plan_log(output, task.input_files, force)
+    run = _CompileRun(system, profiles, CheckTracker(tolerances), target)
     init = system.require_initial_state()
     ratio = damping_sample_ratio(robot.mass_matrix(init.q), system, profiles.rate)
     run.tracker.update("damping_sample_ratio", ratio, 0.0, DAMPING_HINT if ratio > tolerances[
@@ -368,30 +378,29 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         raise
 
 
-def prepare_folder(path: Path) -> None:
-    """Create the output's folder (like ``mkdir -p``); an unusable path is an input error."""
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise TaskFileError(None, f"cannot create the folder of {path}: {e.strerror}") from e
-    if path.is_dir():
-        raise TaskFileError(None, f"the output {path} is a folder; give a file name *.mcap")
+def plan_log(path: str | Path, inputs: Iterable[str | Path], force: bool) -> Output | None:
+    """The checked MCAP output (None for /dev/null), its folder created (``mkdir -p``)."""
+    target = plan_output(path, inputs, force=force, what="MCAP log")
+    if target is not None:
+        make_folder(target.path.parent, "MCAP log")
+    return target
 
 
 def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _open_log(path: Path, system: ContactSystem, first: CompiledSample) -> McapLogWriter:
-    return open_log(path, system, tuple(first.checks), tuple(_desired(system, first)))
+def _open_log(output: Output, system: ContactSystem, first: CompiledSample) -> McapLogWriter:
+    return open_log(output, system, tuple(first.checks), tuple(_desired(system, first)))
 
 
-def open_log(path: Path, system: ContactSystem, check_names: tuple[str, ...],
+def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...],
              desired_names: tuple[str, ...]) -> McapLogWriter:
     """The MCAP writer for a system (§11 layout), the task file and URDF attached."""
     task, env_model, robot = system.task, system.environment, system.robot
     writer = McapLogWriter(
-        path, joint_names=robot.joint_names, coordinate_names=env_model.names,
+        output.path, guard=output.check, joint_names=robot.joint_names,
+        coordinate_names=env_model.names,
         active_names=env_model.active_names, reaction_names=env_model.reaction_names,
         check_names=check_names, desired_names=desired_names,
         attachments=[(task.path.name, "application/yaml", task.source.encode()),

@@ -10,6 +10,8 @@ integrated (RK4 at the task rate).
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -18,20 +20,26 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.environment import EnvironmentModel, EnvironmentTerms
-from hybridtask.errors import SingularEnvironmentError, TaskFileError
+from hybridtask.errors import Location, SingularEnvironmentError, TaskFileError
 from hybridtask.profiles import Profile, constant_profile, shape_profile
 from hybridtask.taskfile.spec import Task
 
 __all__ = [
+    "MAX_STEPS",
     "ReferenceSample",
     "TaskProfiles",
     "reference_trajectory",
+    "require_work",
+    "retimed",
     "solve_environment_mix",
     "task_profiles",
 ]
 
 Array = NDArray[np.float64]
-MAX_SAMPLES = 10_000_000  # a task longer than this is an input error, not a long wait
+# The work a run may take by default, in integration steps (samples × RK4 substeps): about
+# an hour of a 1 kHz task. A longer run is an input error naming the option that raises it,
+# not a wait of hours. Every command checks it after its options are applied.
+MAX_STEPS = 4_000_000
 
 
 @dataclass(frozen=True)
@@ -103,12 +111,32 @@ def task_profiles(task: Task, env: EnvironmentModel) -> TaskProfiles:
     if duration <= 0:
         raise TaskFileError(section.location, "the task has zero duration: give task.duration "
                             "or a profile that moves")
-    samples = duration * section.rate + 1
-    if samples > MAX_SAMPLES:
-        raise TaskFileError(section.location, f"the task has {samples:.3g} samples ({duration:g} s"
-                            f" at {section.rate:g} Hz); at most {MAX_SAMPLES:,}: lower task.rate "
-                            "or the duration (slow profile limits lengthen it)")
     return TaskProfiles(motion, force, tuple(modes), float(duration), float(section.rate))
+
+
+def retimed(profiles: TaskProfiles, *, rate: float | None = None,
+            duration: float | None = None) -> TaskProfiles:
+    """The profiles sampled at another ``rate`` [Hz] or over another ``duration`` [s]."""
+    for option, value in (("--rate", rate), ("--duration", duration)):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise TaskFileError(None, f"{option} must be a positive finite number, got {value}")
+    return dataclasses.replace(profiles, rate=profiles.rate if rate is None else float(rate),
+                               duration=profiles.duration if duration is None else
+                               float(duration))
+
+
+def require_work(profiles: TaskProfiles, substeps: int, max_steps: int,
+                 location: Location | None) -> None:
+    """Refuse a run of more than ``max_steps`` integration steps (samples × ``substeps``);
+    ``location`` is the task's timing, or None where a command's option set it."""
+    steps = (profiles.duration * profiles.rate + 1) * substeps
+    if steps <= max_steps:
+        return
+    per = f" × {substeps} substeps" if substeps > 1 else ""
+    raise TaskFileError(location, f"the run would take {steps:.4g} integration steps "
+                        f"({profiles.duration:g} s at {profiles.rate:g} Hz{per}); the limit is "
+                        f"{max_steps:,}: lower the rate, the duration or the substeps, or raise "
+                        "the limit with --max-steps (max_steps= in Python)")
 
 
 def solve_environment_mix(

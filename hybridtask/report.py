@@ -12,6 +12,8 @@ import html
 import json
 import math
 import tempfile
+from collections.abc import Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -21,10 +23,25 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hybridtask import __version__
-from hybridtask.atomic import atomic_write_bytes
+from hybridtask.errors import TaskFileError
+from hybridtask.outputs import (
+    GENERATOR,
+    Output,
+    atomic_write_bytes,
+    is_devnull,
+    make_folder,
+    plan_output,
+)
 from hybridtask.simulator import SimulationResult
 
-__all__ = ["PLOT_SIZE", "summary_of", "write_report"]
+__all__ = [
+    "PLOT_SIZE",
+    "REPORT_FILES",
+    "ReportPlan",
+    "plan_report",
+    "summary_of",
+    "write_report",
+]
 
 PLOT_SIZE = (1200, 700)  # [px] of every PNG (width, height)
 _DPI = 100
@@ -43,7 +60,7 @@ def _finish(fig: plt.Figure, axes: list[plt.Axes], title: str, path: Path) -> Pa
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, metadata={"Software": f"{GENERATOR} {__version__}"})
     plt.close(fig)
     return path
 
@@ -188,7 +205,8 @@ def _html(r: SimulationResult, summary: dict[str, object], pngs: dict[str, Path]
     perturb = ", ".join(f"{k} = {v:g}" for k, v in summary["perturbation"].items()) or "none"  # type: ignore[attr-defined]
     verdict = "all checks pass" if r.passed else "checks failed"
     return f"""<!DOCTYPE html>
-<html lang="en"><head><meta charset="utf-8"><title>{esc(r.task)}: simulation</title>
+<html lang="en"><head><meta name="generator" content="{GENERATOR} {__version__}">
+<meta charset="utf-8"><title>{esc(r.task)}: simulation</title>
 <style>
 body {{ font-family: system-ui, sans-serif; margin: 2em; max-width: 1250px; }}
 table {{ border-collapse: collapse; margin: 1em 0; }}
@@ -211,19 +229,48 @@ plant perturbation: {esc(perturb)}; simulated in {r.elapsed:.2f} s.</p>
 """
 
 
-def write_report(r: SimulationResult, folder: Path) -> dict[str, Path]:
-    """Write the PNGs, ``report.html`` and ``summary.json`` into ``folder``; return paths."""
-    folder.mkdir(parents=True, exist_ok=True)
+REPORT_FILES = (*PLOTS, "report.html", "summary.json")
+
+
+@dataclass(frozen=True)
+class ReportPlan:
+    """The checked files of a report folder (see :mod:`hybridtask.outputs`)."""
+
+    folder: Path
+    files: dict[str, Output]
+
+
+def plan_report(folder: str | Path, inputs: Iterable[str | Path], *, force: bool = False
+                ) -> ReportPlan | None:
+    """Check every file of the report in ``folder`` before anything is simulated.
+
+    Returns None for ``/dev/null`` (write nothing). Raises :class:`TaskFileError` if the
+    folder is not a folder or a report file may not be replaced.
+    """
+    target = Path(folder)
+    if is_devnull(target):
+        return None
+    if target.exists() and not target.is_dir():
+        raise TaskFileError(None, f"the report folder {target} exists and is not a folder")
+    inputs = tuple(inputs)
+    files = {}
+    for name in REPORT_FILES:
+        output = plan_output(target / name, inputs, force=force, what="report file")
+        assert output is not None  # only the folder can be /dev/null
+        files[name] = output
+    return ReportPlan(target, files)
+
+
+def write_report(r: SimulationResult, plan: ReportPlan) -> dict[str, Path]:
+    """Write the PNGs, ``report.html`` and ``summary.json`` of ``plan``; return their paths."""
+    folder = plan.folder
+    make_folder(folder, "report")
     with tempfile.TemporaryDirectory(dir=folder, prefix=".plots.") as tmp:
         pngs = {name: fn(r, Path(tmp) / name) for name, fn in PLOTS.items()}
-        out: dict[str, Path] = {}
         for name, path in pngs.items():
-            atomic_write_bytes(folder / name, path.read_bytes())
-            out[name] = folder / name
+            atomic_write_bytes(plan.files[name], path.read_bytes())
         summary = summary_of(r)
-        atomic_write_bytes(folder / "report.html", _html(r, summary, pngs).encode())
-    atomic_write_bytes(folder / "summary.json",
-                  (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode())
-    out["report.html"] = folder / "report.html"
-    out["summary.json"] = folder / "summary.json"
-    return out
+        atomic_write_bytes(plan.files["report.html"], _html(r, summary, pngs).encode())
+    atomic_write_bytes(plan.files["summary.json"],
+                       (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode())
+    return {name: output.path for name, output in plan.files.items()}

@@ -28,7 +28,7 @@ from hybridtask.compiler import (
     desired_values,
     frames_of,
     open_log,
-    prepare_folder,
+    plan_log,
     solve_torques,
 )
 from hybridtask.errors import TaskFileError, UnknownNameError
@@ -36,7 +36,16 @@ from hybridtask.integration import State, kernel_evaluator, zoh_step
 from hybridtask.inverse_dynamics import TorqueQP
 from hybridtask.kernels import CoupledKernels
 from hybridtask.log import McapLogWriter, log_arrays, read_log
-from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.outputs import Output
+from hybridtask.reference import (
+    MAX_STEPS,
+    ReferenceSample,
+    TaskProfiles,
+    reference_trajectory,
+    require_work,
+    retimed,
+    task_profiles,
+)
 from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
@@ -67,6 +76,7 @@ class SimulationOptions:
     substeps: int = 5  # RK4 steps per control period
     drift_control: bool = True
     duration: float | None = None  # [s], default the task's
+    max_steps: int = MAX_STEPS  # samples × substeps a run may take
 
 
 @dataclass
@@ -265,7 +275,7 @@ class _Record:
             "energy", "energy_residual")
 
     def __init__(self, plant: _Plant, nominal: ContactSystem, profiles: TaskProfiles,
-                 tracker: CheckTracker, log: Path | None) -> None:
+                 tracker: CheckTracker, log: Output | None) -> None:
         self.plant, self.nominal, self.tracker, self.log = plant, nominal, tracker, log
         env = plant.system.environment
         self.rows: dict[str, list[Array]] = {key: [] for key in self.KEYS}
@@ -330,23 +340,28 @@ class _Record:
 
 
 def simulate_task(source: str | Path | Task, options: SimulationOptions = SimulationOptions(),
-                  *, progress: Progress | None = None, log: Path | None = None
-                  ) -> SimulationResult:
-    """Simulate a task; stream the simulation's MCAP to ``log`` if given."""
+                  *, progress: Progress | None = None, log: str | Path | None = None,
+                  force: bool = False) -> SimulationResult:
+    """Simulate a task; stream the simulation's MCAP to ``log`` if given.
+
+    ``log`` is checked as compile's output is (:func:`hybridtask.compiler.compile_task`):
+    never an input (the task's files, the torques log), never a file hybridtask did not
+    write unless ``force``; ``/dev/null`` writes nothing.
+    """
     start = time.perf_counter()
     if options.controller not in CONTROLLERS:
         raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
                             f"controllers: {', '.join(CONTROLLERS)}")
-    if options.substeps < 1:
-        raise TaskFileError(None, f"substeps must be ≥ 1, got {options.substeps}")
+    if not 1 <= options.substeps <= options.max_steps:
+        raise TaskFileError(None, f"--substeps must be from 1 to {options.max_steps:,}, got "
+                            f"{options.substeps}")
     nominal_task = source if isinstance(source, Task) else load_task(Path(source))
     plant_task = _plant_task(nominal_task, options)
     nominal = build_system(nominal_task)
-    profiles = task_profiles(nominal_task, nominal.environment)
-    if options.duration is not None:
-        if not options.duration > 0:
-            raise TaskFileError(None, f"--duration must be positive, got {options.duration}")
-        profiles = dataclasses.replace(profiles, duration=float(options.duration))
+    profiles = retimed(task_profiles(nominal_task, nominal.environment),
+                       duration=options.duration)
+    require_work(profiles, options.substeps, options.max_steps,
+                 nominal_task.task.timing_location if options.duration is None else None)
     plant = _Plant(build_system(plant_task), profiles, options)
     torques = (_torque_source(nominal_task, options, profiles)
                if options.controller == "feedforward" else None)
@@ -354,15 +369,15 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     tracker = CheckTracker(check_tolerances(nominal_task.checks.tolerances,
                                             nominal_task.checks.tolerance_locations,
                                             [c.name for c in nominal_task.checks.constraints]))
-    if log is not None:
-        prepare_folder(log)
-    record = _Record(plant, nominal, profiles, tracker, log)
+    inputs = (*nominal_task.input_files, *(() if options.torques is None else (options.torques,)))
+    target = None if log is None else plan_log(log, inputs, force)
+    record = _Record(plant, nominal, profiles, tracker, target)
     h = 1.0 / profiles.rate
     x, coupling = plant.x0, 0.0
     lam_meas = np.zeros(6 - plant.system.environment.k)
     try:
         for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
-                                                     forces=log is not None)):
+                                                     forces=target is not None)):
             if hybrid is not None:
                 u = hybrid(x, ref, lam_meas, h)
             else:

@@ -20,7 +20,13 @@ from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import coupled_terms, jamming, rank_J_T
 from hybridtask.environment import EnvironmentTerms
 from hybridtask.errors import SingularEnvironmentError
-from hybridtask.reference import TaskProfiles, reference_trajectory, task_profiles
+from hybridtask.reference import (
+    MAX_STEPS,
+    TaskProfiles,
+    reference_trajectory,
+    require_work,
+    task_profiles,
+)
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
@@ -166,13 +172,17 @@ def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: Ch
             tracker.update("cond_Q", jam.cond_Q, ref.t)
 
 
-def validate_task(source: str | Path | Task) -> ValidationReport:
-    """Validate a task file (or an already loaded :class:`Task`); see the module docstring."""
+def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> ValidationReport:
+    """Validate a task file (or an already loaded :class:`Task`); see the module docstring.
+
+    A task of more than ``max_steps`` samples is refused (exit 2), as compile would.
+    """
     start = time.perf_counter()
     task = source if isinstance(source, Task) else load_task(Path(source))
     system = build_system(task)
     env_model = system.environment
     profiles = task_profiles(task, env_model)
+    require_work(profiles, 1, max_steps, task.task.timing_location)
     tolerances = check_tolerances(task.checks.tolerances, task.checks.tolerance_locations,
                                   [c.name for c in task.checks.constraints])
     tracker = CheckTracker(tolerances)

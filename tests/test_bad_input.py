@@ -320,10 +320,12 @@ def test_mode_mismatch_names_coordinate_and_time() -> None:
     assert check["value"] > 4.0
 
 
-def test_bad_input_with_json_keeps_stdout_clean() -> None:
+def test_bad_input_with_json_prints_one_error_object() -> None:
     result = _invoke("validate", "--json", str(BAD / "schema_rate_string.yaml"))
     assert result.exit_code == 2
-    assert result.stdout == ""
+    error = json.loads(result.stdout)["error"]
+    assert error["file"].endswith("schema_rate_string.yaml") and error["line"] == 30
+    assert error["field"] == "task.rate" and error["exit_code"] == 2
     assert "schema_rate_string.yaml:30:" in result.stderr
 
 

@@ -133,7 +133,8 @@ def test_nonexistent_file_json(tmp_path: Path) -> None:
     result = _invoke("validate", "--json", str(tmp_path / "no_such_task.yaml"))
     _clean(result)
     assert result.exit_code == 2
-    assert result.stdout == ""  # stdout stays clean for --json
+    error = json.loads(result.stdout)["error"]  # one JSON object, even for an error
+    assert "no_such_task.yaml" in error["message"] and error["kind"] == "invalid input"
 
 
 # -- jamming ---------------------------------------------------------------------------------

@@ -293,11 +293,15 @@ def test_failing_input_leaves_a_previous_output_untouched(case: str, tmp_path: P
                                             else ["x.mcap"])
 
 
-def test_invalid_input_with_json_prints_nothing_on_stdout(tmp_path: Path) -> None:
-    result = invoke("compile", DATA / "invalid_unknown_name.yaml", "-o", tmp_path / "x.mcap",
-                    "--json")
+def test_invalid_input_with_json_prints_one_error_object(tmp_path: Path) -> None:
+    source = DATA / "invalid_unknown_name.yaml"
+    result = invoke("compile", source, "-o", tmp_path / "x.mcap", "--json")
     assert result.exit_code == 2, result.output
-    assert result.stdout == ""
+    error = json.loads(result.stdout)["error"]
+    assert error["kind"] == "invalid input" and error["exit_code"] == 2
+    assert (error["file"], error["line"], error["column"]) == (str(source), 27, 22)
+    assert error["field"] == "environment.pose.position[1]"
+    assert "unknown name 'y_B'" in error["reason"] and error["reason"] in error["message"]
     assert "y_B" in result.stderr
     assert os.listdir(tmp_path) == []
 
@@ -339,7 +343,8 @@ def test_keyboard_interrupt_leaves_no_file(at: int, previous: bool, tmp_path: Pa
         out.write_bytes(b"previous run")
     interrupt = _Interrupt(at, KeyboardInterrupt)
     with pytest.raises(KeyboardInterrupt):
-        compiler.compile_task(DATA / "crank_short.yaml", out, rate=250, progress=interrupt)
+        compiler.compile_task(DATA / "crank_short.yaml", out, rate=250, force=True,
+                              progress=interrupt)
     assert interrupt.calls == (251 if at == -1 else at)
     assert os.listdir(tmp_path) == (["x.mcap"] if previous else [])
     if previous:
@@ -350,13 +355,15 @@ def test_exception_mid_compile_leaves_the_previous_output(tmp_path: Path) -> Non
     out = tmp_path / "x.mcap"
     out.write_bytes(b"previous run")
     with pytest.raises(RuntimeError, match="interrupted by the test"):
-        compiler.compile_task(DATA / "crank_short.yaml", out, rate=250,
+        compiler.compile_task(DATA / "crank_short.yaml", out, rate=250, force=True,
                               progress=_Interrupt(100, RuntimeError))
     assert os.listdir(tmp_path) == ["x.mcap"] and out.read_bytes() == b"previous run"
 
 
-def test_ctrl_c_of_the_command_leaves_no_file(tmp_path: Path) -> None:
-    """A real SIGINT to ``hybridtask compile`` while it writes: exit 130, no file, no temp."""
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP],
+                         ids=["SIGINT", "SIGTERM", "SIGHUP"])
+def test_a_signal_to_the_command_leaves_no_file(signum: int, tmp_path: Path) -> None:
+    """A real signal to ``hybridtask compile`` while it writes: exit 128 + N, no file, no temp."""
     out = tmp_path / "x.mcap"
     proc = subprocess.Popen(
         [sys.executable, "-c", "from hybridtask.cli import main; main()", "compile",
@@ -369,14 +376,14 @@ def test_ctrl_c_of_the_command_leaves_no_file(tmp_path: Path) -> None:
             assert proc.poll() is None, "compile ended before it could be interrupted"
             assert time.monotonic() < deadline, "no temporary file after 60 s"
             time.sleep(0.01)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         _stdout, stderr = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.communicate()
-    assert proc.returncode == 130, stderr
-    assert "Traceback" not in stderr
+    assert proc.returncode == 128 + signum, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
     assert os.listdir(tmp_path) == []
 
 
@@ -557,8 +564,11 @@ def test_inspect_corrupted_log(how: str, short_log: Path, tmp_path: Path) -> Non
     for args in ((), ("--json",)):
         result = invoke("inspect", bad, *args)
         assert result.exit_code == 2, (how, result.output)
-        assert bad.name in flat(result.output), result.output
-        assert result.stdout == "", "nothing on stdout for an invalid file"
+        assert bad.name in flat(result.stderr), result.output
+        if args:  # one error object on stdout, naming the file
+            assert bad.name in json.loads(result.stdout)["error"]["message"]
+        else:
+            assert result.stdout == "", "nothing on stdout for an invalid file"
 
 
 def test_inspect_missing_file(tmp_path: Path) -> None:

@@ -148,7 +148,7 @@ def test_depth_bounded() -> None:
 def test_file_size_bounded(tmp_path: Path) -> None:
     big = tmp_path / "big.yaml"
     big.write_text("a: '" + "x" * MAX_FILE_BYTES + "'\n")
-    with pytest.raises(TaskFileError, match="larger than"):
+    with pytest.raises(TaskFileError, match="at most 1,048,576 are read"):
         load_document(big)
 
 

@@ -46,7 +46,7 @@ from hybridtask.integration import State, kernel_evaluator
 from hybridtask.kernels import CoupledKernels
 from hybridtask.log import log_arrays, read_log
 from hybridtask.reference import task_profiles
-from hybridtask.report import PLOT_SIZE, PLOTS, summary_of, write_report
+from hybridtask.report import PLOT_SIZE, PLOTS, plan_report, summary_of, write_report
 from hybridtask.simulator import SimulationOptions, SimulationResult, perturbed_task, simulate_task
 from hybridtask.system import build_system
 from hybridtask.taskfile import load_task
@@ -472,7 +472,9 @@ def test_report_files_and_plots(free_logged, tmp_path, monkeypatch, schema) -> N
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     result, _ = free_logged
-    paths = write_report(result, tmp_path)
+    plan = plan_report(tmp_path, ())
+    assert plan is not None
+    paths = write_report(result, plan)
     assert matplotlib.get_backend().lower() == "agg"
     assert set(paths) == {*PLOTS, "report.html", "summary.json"}
     html = (tmp_path / "report.html").read_text(encoding="utf-8")

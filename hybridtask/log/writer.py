@@ -6,9 +6,8 @@ import contextlib
 import json
 import math
 import os
-import tempfile
 import weakref
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from types import TracebackType
@@ -18,9 +17,10 @@ import numpy as np
 from mcap.writer import CompressionType, Writer
 
 from hybridtask import __version__ as hybridtask_version
-from hybridtask.atomic import file_mode, fsync_dir
 from hybridtask.errors import NumericalError, TaskFileError
+from hybridtask.inputs import reason_of
 from hybridtask.log.schemas import SCHEMA_NAMES, build_schemas
+from hybridtask.outputs import file_mode, fsync_dir, temporary_beside
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
 
@@ -151,7 +151,8 @@ def summary_metadata(summary: Mapping[str, Any]) -> dict[str, str]:
 
 def _discard(file: IO[bytes], tmp: str) -> None:
     try:
-        file.close()
+        with contextlib.suppress(OSError):  # a full disk fails the last flush too
+            file.close()
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
@@ -174,6 +175,8 @@ class McapLogWriter:
         desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's.
         attachments: ``(name, media_type, data)`` written at close (task file, URDF).
         library: the MCAP header's ``library``.
+        guard: called right before the rename onto ``path``; it raises to refuse it
+            (:meth:`hybridtask.outputs.Output.check`).
     """
 
     def __init__(
@@ -189,6 +192,7 @@ class McapLogWriter:
         attachments: Sequence[tuple[str, str, bytes]] = (),
         library: str | None = None,
         chunk_size: int = 1024 * 1024,
+        guard: Callable[[], None] | None = None,
     ) -> None:
         self.path = Path(path)
         self._joints = _names(joint_names, "joint_names")
@@ -201,16 +205,12 @@ class McapLogWriter:
         self._last_ns = -1
         self._seq = 0
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
-        try:
-            file = tempfile.NamedTemporaryFile(  # noqa: SIM115 - closed by close()/abort()
-                dir=self.path.parent, prefix=f".{self.path.name}.", suffix=".mcap.tmp",
-                delete=False,
-            )
-        except OSError as e:
-            raise TaskFileError(None, f"cannot write {self.path}: {e.strerror or e}") from e
+        self._guard = guard
+        fd, name = temporary_beside(self.path)
+        file = os.fdopen(fd, "wb")
         self._file = file
-        self.temp_path = Path(file.name)
-        self._finalizer = weakref.finalize(self, _discard, file, file.name)
+        self.temp_path = Path(name)
+        self._finalizer = weakref.finalize(self, _discard, file, name)
         try:
             self._writer = Writer(
                 file, chunk_size=chunk_size, compression=_compression(),
@@ -358,8 +358,12 @@ class McapLogWriter:
                 ) from None
         seq = self._seq & _SEQ_MASK
         add = self._writer.add_message
-        for channel, data in encoded:
-            add(channel_id=channel, log_time=ns, data=data, publish_time=ns, sequence=seq)
+        try:
+            for channel, data in encoded:
+                add(channel_id=channel, log_time=ns, data=data, publish_time=ns, sequence=seq)
+        except OSError as e:  # the disk is full, the file system went away, ...
+            self.abort()
+            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(e)}") from e
         self._last_ns = ns
         self._seq += 1
 
@@ -386,12 +390,14 @@ class McapLogWriter:
             self._writer.finish()
             self._file.flush()
             os.fsync(self._file.fileno())
-            os.chmod(self._file.name, file_mode())
+            os.chmod(self.temp_path, file_mode())
             self._file.close()
+            if self._guard is not None:
+                self._guard()
             os.replace(self.temp_path, self.path)
         except OSError as e:
             self.abort()
-            raise TaskFileError(None, f"cannot write {self.path}: {e.strerror or e}") from e
+            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(e)}") from e
         except BaseException:
             self.abort()
             raise

@@ -332,6 +332,7 @@ class _Parser:
             kp=float(gains.get("kp", _DEFAULT_KP)),
             kd=float(gains.get("kd", _DEFAULT_KD)),
             location=self.key_loc(p),
+            timing_location=self.loc((*p, "rate")) if "rate" in data else self.key_loc(p),
             feedback=FeedbackSpec(**{k: float(v) for k, v in data.get("feedback", {}).items()}),
         )
 

@@ -180,6 +180,7 @@ class TaskSection:
     kp: float
     kd: float
     location: Location
+    timing_location: Location  # of task.rate where given, else of the section
     feedback: FeedbackSpec = FeedbackSpec()
 
 
@@ -216,3 +217,9 @@ class Task:
     task: TaskSection
     checks: ChecksSpec
     source: str  # the file's text, attached to outputs
+
+    @property
+    def input_files(self) -> tuple[Path, ...]:
+        """Every file the task reads: itself, its URDF and its CSV profiles."""
+        profiles = (*self.task.motion.values(), *self.task.force.values())
+        return (self.path, self.robot.urdf, *(p.csv for p in profiles if p.csv is not None))
