@@ -24,6 +24,7 @@ import numpy as np
 
 from hybridtask import __version__
 from hybridtask.errors import TaskFileError
+from hybridtask.inputs import reason_of
 from hybridtask.outputs import (
     GENERATOR,
     Output,
@@ -265,12 +266,15 @@ def write_report(r: SimulationResult, plan: ReportPlan) -> dict[str, Path]:
     """Write the PNGs, ``report.html`` and ``summary.json`` of ``plan``; return their paths."""
     folder = plan.folder
     make_folder(folder, "report")
-    with tempfile.TemporaryDirectory(dir=folder, prefix=".plots.") as tmp:
-        pngs = {name: fn(r, Path(tmp) / name) for name, fn in PLOTS.items()}
-        for name, path in pngs.items():
-            atomic_write_bytes(plan.files[name], path.read_bytes())
-        summary = summary_of(r)
-        atomic_write_bytes(plan.files["report.html"], _html(r, summary, pngs).encode())
+    try:
+        with tempfile.TemporaryDirectory(dir=folder, prefix=".plots.") as tmp:
+            pngs = {name: fn(r, Path(tmp) / name) for name, fn in PLOTS.items()}
+            for name, path in pngs.items():
+                atomic_write_bytes(plan.files[name], path.read_bytes())
+            summary = summary_of(r)
+            atomic_write_bytes(plan.files["report.html"], _html(r, summary, pngs).encode())
+    except OSError as e:  # the plots themselves could not be drawn to disk
+        raise TaskFileError(None, f"cannot write the report in {folder}: {reason_of(e)}") from e
     atomic_write_bytes(plan.files["summary.json"],
                        (json.dumps(summary, indent=2, allow_nan=False) + "\n").encode())
     return {name: output.path for name, output in plan.files.items()}
