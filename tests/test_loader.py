@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import re
-import time
 from pathlib import Path
 
 import pytest
 
 from hybridtask.errors import TaskFileError
+from hybridtask.taskfile import loader
 from hybridtask.taskfile.loader import (
     MAX_FILE_BYTES,
     Document,
@@ -118,15 +118,23 @@ def test_tags_rejected(text: str) -> None:
     assert "tags are not allowed" in fail(text).reason
 
 
-def test_billion_laughs_rejected_quickly() -> None:
+def test_billion_laughs_rejected_with_bounded_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    """9^9 expansions are refused after at most MAX_NODES + 1 nodes are built."""
     lines = ['a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]']
     for level in "bcdefghi":
         previous = chr(ord(level) - 1)
         lines.append(f"{level}: &{level} [" + ",".join([f"*{previous}"] * 9) + "]")
-    start = time.perf_counter()
+    built = []
+    build = loader._Builder.build
+
+    def counted(self: loader._Builder, node: object, path: tuple) -> object:
+        built.append(1)
+        return build(self, node, path)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(loader._Builder, "build", counted)
     error = fail("\n".join(lines) + "\n")
-    assert time.perf_counter() - start < 2.0
     assert "more than 100000 nodes" in error.reason
+    assert len(built) == loader.MAX_NODES + 1
 
 
 def test_alias_count_bounded() -> None:
