@@ -16,6 +16,7 @@ Only revolute and prismatic joints (nq = nv = 1 each) are supported.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,9 @@ from hybridtask.taskfile.spec import RobotSpec, Transform
 
 __all__ = [
     "CONTACT_FRAME",
+    "MAX_PLACEMENT_M",
     "MAX_URDF_BYTES",
+    "MAX_URDF_JOINTS",
     "IKResult",
     "RobotModel",
     "RobotTerms",
@@ -38,6 +41,23 @@ __all__ = [
 ]
 
 MAX_URDF_BYTES = 8 << 20  # a robot description with inline geometry stays far below
+# Real robots, humanoids with hands included, have fewer than 100 joints (a <transmission>
+# names its joint once more); Pinocchio needs 2 GB for a chain of 3,000 and crashes at 5,000.
+MAX_URDF_JOINTS = 256
+# Largest distance of a joint, a frame or a centre of mass from its parent [m]: far beyond any
+# robot, and small enough that products of lengths and masses keep their precision.
+MAX_PLACEMENT_M = 1e3
+# Smallest principal moment of a body accepted, relative to its largest: a negative one within
+# rounding of the inertia's sums and rotations is zero, anything below is not an inertia.
+_INERTIA_TOLERANCE = 1e-9
+# Smallest eigenvalue of B(q) accepted, relative to its largest: arms are near 1e-5; a joint
+# that moves nothing gives 0 to rounding (~1e-17), and every later solve with B would fail.
+_MASS_MATRIX_TOLERANCE = 1e-12
+
+_JOINT_TAG = re.compile(r"<joint[\s/>]")
+_DOCTYPE = re.compile(r"<!(DOCTYPE|ENTITY)")
+_INERTIAL = re.compile(r"<inertial\b.*?</inertial>", re.DOTALL)
+_ATTRIBUTE = re.compile(r"([\w:]+)\s*=\s*([\"'])(.*?)\2", re.DOTALL)
 
 CONTACT_FRAME = "hybridtask_contact"
 """Name of the operational frame added to the Pinocchio model for the contact frame C."""
@@ -107,6 +127,131 @@ def _readonly(array: NDArray[np.float64]) -> NDArray[np.float64]:
     array = np.array(array, dtype=np.float64)
     array.setflags(write=False)
     return array
+
+
+def _check_urdf_text(text: str, path: Path, location: Location | None) -> None:
+    """Refuse, before Pinocchio parses it, a URDF with a DTD or more than MAX_URDF_JOINTS joints.
+
+    A URDF never needs a document type declaration; refusing it rules out entity expansion.
+    The ``<joint`` tags are counted on the text (transmissions included), so a chain too long
+    for Pinocchio never reaches it.
+    """
+    doctype = _DOCTYPE.search(text)
+    if doctype is not None:
+        line = text.count("\n", 0, doctype.start()) + 1
+        raise RobotModelError(
+            location, f"URDF file {path}, line {line}: a <!{doctype.group(1)} declaration is "
+            "refused (a URDF needs no DTD, and entities could expand without bound): remove it")
+    joints = sum(1 for _ in _JOINT_TAG.finditer(text))
+    if joints > MAX_URDF_JOINTS:
+        raise RobotModelError(
+            location, f"URDF file {path} has {joints:,} <joint> elements; at most "
+            f"{MAX_URDF_JOINTS} are accepted (robot arms have fewer than 100)")
+    for block in _INERTIAL.finditer(text):
+        for attribute in _ATTRIBUTE.finditer(block.group()):
+            if not _finite_numbers(attribute.group(3)):
+                line = text.count("\n", 0, block.start() + attribute.start()) + 1
+                raise RobotModelError(
+                    location, f"URDF file {path}, line {line}: <inertial> attribute "
+                    f"{attribute.group(1)}={attribute.group(3)!r} is not a list of finite "
+                    "numbers (the URDF parser would drop the link's inertial and make it "
+                    "massless)")
+
+
+def _finite_numbers(value: str) -> bool:
+    """Whether ``value`` is one or more finite numbers separated by spaces."""
+    try:
+        numbers = [float(x) for x in value.split()]
+    except ValueError:
+        return False
+    return bool(numbers) and all(math.isfinite(x) for x in numbers)
+
+
+def _body_links(model: pin.Model, joint_id: int) -> str:
+    """The URDF links whose inertias make up the body of ``joint_id`` (fixed joints fuse them)."""
+    names = [f.name for f in model.frames
+             if f.type == pin.FrameType.BODY and f.parentJoint == joint_id]
+    what = "link" if len(names) == 1 else "links"
+    body = "the base" if joint_id == 0 else f"joint '{model.names[joint_id]}'"
+    return f"{what} {', '.join(repr(n) for n in names) or '(none)'} (moved by {body})"
+
+
+def _placement_problem(placement: pin.SE3) -> str | None:
+    """Why a URDF origin cannot be used: non-finite, or farther than MAX_PLACEMENT_M [m]."""
+    if not np.all(np.isfinite(placement.homogeneous)):
+        return f"origin xyz {placement.translation.tolist()} is not finite"
+    distance = math.hypot(*placement.translation)
+    if distance > MAX_PLACEMENT_M:
+        return (f"origin xyz {placement.translation.tolist()} is {distance:.4g} m away; at most "
+                f"{MAX_PLACEMENT_M:g} m is accepted")
+    return None
+
+
+def _inertia_problem(inertia: pin.Inertia) -> str | None:
+    """Why a body's inertia is not physical: mass finite and >= 0 [kg], centre of mass within
+    MAX_PLACEMENT_M [m], rotational inertia about it finite and positive semi-definite [kg·m²].
+    """
+    mass = float(inertia.mass)
+    if not (math.isfinite(mass) and mass >= 0.0):
+        return f"mass {mass:g} kg; expected a finite mass >= 0"
+    lever = np.asarray(inertia.lever, dtype=np.float64)
+    if not np.all(np.isfinite(lever)) or math.hypot(*lever) > MAX_PLACEMENT_M:
+        return (f"centre of mass at {lever.tolist()}; expected finite and within "
+                f"{MAX_PLACEMENT_M:g} m")
+    rotational = np.asarray(inertia.inertia, dtype=np.float64)  # symmetric by construction
+    if not np.all(np.isfinite(rotational)):
+        return "inertia with non-finite entries"
+    moments = np.linalg.eigvalsh(rotational)
+    if moments[0] < -_INERTIA_TOLERANCE * max(abs(float(moments[-1])), abs(float(moments[0]))):
+        return (f"inertia with principal moments {moments.tolist()} kg·m²; expected a positive "
+                "semi-definite inertia (every principal moment >= 0)")
+    return None
+
+
+def _check_urdf_model(model: pin.Model, path: Path, location: Location | None) -> None:
+    """Every origin, joint axis and body inertia Pinocchio read from the URDF is physical."""
+    for joint_id in range(1, model.njoints):
+        name = model.names[joint_id]
+        problem = _placement_problem(model.jointPlacements[joint_id])
+        if problem is not None:
+            raise RobotModelError(location, f"joint '{name}' of URDF file {path}: {problem}")
+        axis = getattr(model.joints[joint_id].extract(), "axis", None)  # unaligned joints
+        if axis is not None and not abs(float(np.linalg.norm(axis)) - 1.0) < 1e-9:
+            raise RobotModelError(
+                location, f"joint '{name}' of URDF file {path}: axis "
+                f"{np.asarray(axis).tolist()} is not a direction; expected a nonzero, finite "
+                "axis xyz")
+    for frame in model.frames:
+        problem = _placement_problem(frame.placement)
+        if problem is not None:
+            raise RobotModelError(location, f"frame '{frame.name}' of URDF file {path}: {problem}")
+    for joint_id in range(model.njoints):
+        problem = _inertia_problem(model.inertias[joint_id])
+        if problem is not None:
+            raise RobotModelError(
+                location, f"{_body_links(model, joint_id)} of URDF file {path}: {problem}")
+
+
+def _check_mass_matrix(model: pin.Model, q: NDArray[np.float64], joint_names: tuple[str, ...],
+                       path: Path, location: Location | None) -> None:
+    """B(q) (14a), armature included, is finite and positive definite at the seed q [rad, m]."""
+    M = pin.crba(model, model.createData(), q)
+    B = np.triu(M) + np.triu(M, 1).T
+    if not np.all(np.isfinite(B)):
+        raise RobotModelError(location, f"the mass matrix B(q) of URDF file {path} is not "
+                              "finite at the IK seed: check the links' masses and inertias")
+    eigenvalues = np.linalg.eigvalsh(B)
+    scale = _MASS_MATRIX_TOLERANCE * float(eigenvalues[-1])
+    if eigenvalues[0] > scale:
+        return
+    idle = [joint_names[i] for i in np.flatnonzero(np.diag(B) <= scale)]
+    which = (f"{'joint' if len(idle) == 1 else 'joints'} {', '.join(idle)} "
+             f"{'moves' if len(idle) == 1 else 'move'} no mass or inertia" if idle
+             else "the joints' motions are not independent")
+    raise RobotModelError(
+        location, f"the mass matrix B(q) of URDF file {path} is singular at the IK seed "
+        f"(smallest eigenvalue {eigenvalues[0]:.3g}): {which}; give the links they move an "
+        "<inertial>, or set robot.armature")
 
 
 class RobotModel:
@@ -258,10 +403,12 @@ class RobotModel:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as e:
             raise RobotModelError(where("urdf"), f"the URDF {path} is not valid UTF-8") from e
+        _check_urdf_text(text, path, where("urdf"))
         try:
             model = pin.buildModelFromXML(text)
         except Exception as e:  # Pinocchio raises ValueError/RuntimeError/... on bad URDF
             raise RobotModelError(where("urdf"), f"cannot parse URDF file {path}: {e}") from e
+        _check_urdf_model(model, path, where("urdf"))
 
         for joint_id in range(1, model.njoints):
             joint = model.joints[joint_id]
@@ -365,6 +512,8 @@ class RobotModel:
             raise RobotModelError(
                 where("seed"), f"seed is outside the joint limits for joints {', '.join(outside)}"
             )
+
+        _check_mass_matrix(model, q_seed, joint_names, path, where("urdf"))
 
         self = object.__new__(cls)
         self._model = model
