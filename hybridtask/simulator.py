@@ -35,7 +35,7 @@ from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.integration import State, kernel_evaluator, zoh_step
 from hybridtask.inverse_dynamics import TorqueQP
 from hybridtask.kernels import CoupledKernels
-from hybridtask.log import McapLogWriter, log_arrays, read_log
+from hybridtask.log import McapLogWriter, read_log
 from hybridtask.reference import ReferenceSample, TaskProfiles, reference_trajectory, task_profiles
 from hybridtask.sample_kernels import SampleKernels
 from hybridtask.system import ContactSystem, build_system
@@ -154,23 +154,56 @@ def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfile
 
 
 def _compiled_torques(path: Path, system: ContactSystem, profiles: TaskProfiles) -> Array:
-    """The efforts of a compiled MCAP, checked against the task's joints and rate."""
-    arrays = log_arrays(path, "/joint_states", ["joints.effort", "log_time"])
-    u = np.asarray(arrays["joints.effort"], dtype=float)
-    robot = system.robot
-    first = next(iter(read_log(path).messages("/joint_states")), None)
-    names = tuple(j["name"] for j in first[1]["joints"]) if first is not None else ()
-    if u.ndim != 2 or u.shape[1] != robot.n or names != robot.joint_names:
-        raise TaskFileError(None, f"{path}: its torques are for the joints {list(names)}, the "
-                            f"task's robot has {list(robot.joint_names)}")
-    times = np.asarray(arrays["log_time"], dtype=np.int64)
+    """The efforts of a compiled MCAP, checked against the task's joints and rate.
+
+    Every ``/joint_states`` message must list the robot's joints in order, each with a finite
+    number as effort [N·m, N], at log times strictly increasing and spaced at the task's rate.
+    """
+    names = list(system.robot.joint_names)
+    log = read_log(path)
+    if not log.topics.get("/joint_states"):
+        raise TaskFileError(None, f"{path}: no /joint_states messages; expected the torques "
+                            "`hybridtask compile` writes")
+    rows: list[list[float]] = []
+    times: list[int] = []
+    for index, (log_time, msg) in enumerate(log.messages("/joint_states")):
+        where = f"{path}: /joint_states message {index} (log time {log_time} ns)"
+        if times and log_time <= times[-1]:
+            raise TaskFileError(None, f"{where}: its log time is not after the previous "
+                                f"message's ({times[-1]} ns); expected strictly increasing times")
+        rows.append(_efforts(msg, names, where))
+        times.append(log_time)
     if len(times) > 1:
         rate = 1e9 / float(np.median(np.diff(times)))
         if abs(rate - profiles.rate) > 1e-6 * profiles.rate:
             raise TaskFileError(None, f"{path}: its torques were compiled at {rate:.6g} Hz, the "
                                 f"task runs at {profiles.rate:g} Hz: compile at the task's rate "
                                 "(hybridtask compile without --rate)")
-    return u
+    return np.asarray(rows, dtype=float)
+
+
+def _efforts(msg: object, names: list[str], where: str) -> list[float]:
+    """The joint efforts of one ``/joint_states`` message [N·m, N], in the order of ``names``."""
+    joints = msg.get("joints") if isinstance(msg, dict) else None
+    if not isinstance(joints, list):
+        raise TaskFileError(None, f"{where}: joints is {type(joints).__name__}; expected a list "
+                            f"of the joints {names}")
+    got = [j.get("name") if isinstance(j, dict) else None for j in joints]
+    if got != names:
+        raise TaskFileError(None, f"{where}: its torques are for the joints {got}, the task's "
+                            f"robot has {names}")
+    efforts = []
+    for joint in joints:
+        value = joint.get("effort")
+        try:
+            effort = float(value) if not isinstance(value, bool | str) else math.nan
+        except (TypeError, OverflowError):
+            effort = math.nan
+        if not math.isfinite(effort):
+            raise TaskFileError(None, f"{where}: joints[{joint['name']}].effort is {value!r}; "
+                                "expected a finite number [N·m, N]")
+        efforts.append(effort)
+    return efforts
 
 
 class _HybridController:
