@@ -1,8 +1,15 @@
-"""Reading hybridtask MCAP logs back, with every CRC checked."""
+"""Reading hybridtask MCAP logs back, with every CRC checked and every size bounded.
+
+A record is read only if its length is within :data:`MAX_RECORD_BYTES`, and a chunk is
+decompressed only if it declares at most :data:`MAX_CHUNK_BYTES`, by a decompressor that stops
+there: a small file cannot make the reader allocate more than these.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import io
 import json
 import mmap
 import os
@@ -12,26 +19,41 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Literal, cast
 
+import lz4.frame
 import numpy as np
-from mcap.reader import make_reader
+import zstandard
+from mcap.exceptions import RecordLengthLimitExceeded
 from mcap.records import (
     Attachment,
     Channel,
+    Chunk,
     DataEnd,
     Footer,
     Header,
+    McapRecord,
     Message,
     Metadata,
     Schema,
     Statistics,
 )
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
 from hybridtask.inputs import open_input
 from hybridtask.log.writer import SUMMARY_METADATA
 
-__all__ = ["LogContents", "log_arrays", "read_log", "summarize_log"]
+__all__ = ["MAX_CHUNK_BYTES", "MAX_RECORD_BYTES", "LogContents", "log_arrays", "read_log",
+           "summarize_log"]
+
+# Our writer closes a chunk at 1 MiB and the mcap CLI at 4 MiB; 64 MiB leaves room for other
+# writers while bounding what one chunk takes to decompress and split into records.
+MAX_CHUNK_BYTES = 64 << 20
+# Largest record read whole: a chunk (compressed, so at most about its uncompressed size) or
+# an attachment (a task file or a URDF, read at most 8 MiB each) or metadata record.
+MAX_RECORD_BYTES = MAX_CHUNK_BYTES + (1 << 20)
+# The zstd window (the memory a frame makes the decompressor reserve) a chunk can need is at
+# most the chunk itself.
+_ZSTD_MAX_WINDOW = MAX_CHUNK_BYTES
 
 _NS = 1_000_000_000
 _FOOTER_TAIL = 4 + 8  # the footer's summary_crc and the closing magic
@@ -61,7 +83,16 @@ class _MapStream:
         return True
 
 
+class _TooLargeError(ValueError):
+    """A record or chunk larger than this reader accepts."""
+
+
 def _fail(path: Path, e: BaseException) -> TaskFileError:
+    if isinstance(e, _TooLargeError):
+        return TaskFileError(None, f"{path}: {e}")
+    if isinstance(e, RecordLengthLimitExceeded):
+        return TaskFileError(None, f"{path}: {e} bytes: at most {MAX_RECORD_BYTES:,} bytes are "
+                             "read of one record (an MCAP log hybridtask writes stays far below)")
     if isinstance(e, OSError):
         return TaskFileError(None, f"{path}: cannot read the MCAP log: {e.strerror or e}")
     if isinstance(e, CRCValidationError):
@@ -119,12 +150,67 @@ class LogContents:
         return _iter_messages(self.path, topic)
 
 
+def _inflate(chunk: Chunk, index: int) -> Chunk:
+    """The chunk with its records decompressed: at most MAX_CHUNK_BYTES, exactly as declared."""
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES:
+        raise _TooLargeError(f"chunk {index} declares {size:,} uncompressed bytes; at most "
+                        f"{MAX_CHUNK_BYTES:,} are read (hybridtask writes 1 MiB chunks)")
+    if chunk.compression == "":
+        data = chunk.data
+    elif chunk.compression == "zstd":
+        data = _unzstd(chunk.data, size)
+    elif chunk.compression == "lz4":
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+    else:
+        raise ValueError(f"chunk {index} has the unsupported compression {chunk.compression!r}")
+    if len(data) != size:
+        held = "more" if len(data) > size else f"only {len(data):,}"
+        raise ValueError(f"chunk {index} declares {size:,} uncompressed bytes but holds {held}")
+    return dataclasses.replace(chunk, compression="", data=data)
+
+
+def _unzstd(data: bytes, size: int) -> bytes:
+    """At most ``size + 1`` bytes of a zstd stream, whatever size its frames declare."""
+    out = bytearray()
+    decompressor = zstandard.ZstdDecompressor(max_window_size=_ZSTD_MAX_WINDOW)
+    with decompressor.stream_reader(io.BytesIO(data), read_across_frames=True) as stream:
+        while len(out) <= size:
+            piece = stream.read(size + 1 - len(out))
+            if not piece:
+                break
+            out += piece
+    return bytes(out)
+
+
+def _records(buf: mmap.mmap) -> Iterator[McapRecord]:
+    """Every record of the log in file order, each chunk's records in place of the chunk.
+
+    The stream reader checks the chunk CRCs and the data section's CRC (which covers the
+    header, attachments and metadata); no record above MAX_RECORD_BYTES is read.
+    """
+    reader = StreamReader(cast(IO[bytes], _MapStream(buf)), emit_chunks=True,
+                          validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
+    chunks = 0
+    for record in reader.records:
+        if isinstance(record, Chunk):
+            chunks += 1
+            yield from breakup_chunk(_inflate(record, chunks), validate_crc=True)
+        else:
+            yield record
+
+
 def _iter_messages(path: Path, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
     try:
         with _mapped(path) as buf:
-            reader = make_reader(cast(IO[bytes], _MapStream(buf)), validate_crcs=True)
-            for _schema, _channel, message in reader.iter_messages(topics=[topic]):
-                yield message.log_time, json.loads(message.data)
+            wanted: set[int] = set()
+            for record in _records(buf):
+                if isinstance(record, Channel) and record.topic == topic:
+                    wanted.add(record.id)
+                elif isinstance(record, Message) and record.channel_id in wanted:
+                    yield record.log_time, json.loads(record.data)
+                elif isinstance(record, DataEnd):
+                    return
     except HybridTaskError:
         raise
     except Exception as e:
@@ -154,9 +240,7 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
     footer: Footer | None = None
     start = end = None
     data_end = False
-    # The stream reader checks the chunk CRCs and the data section's CRC (which covers the
-    # header, attachments and metadata); the summary's CRC is checked below.
-    for record in StreamReader(cast(IO[bytes], _MapStream(buf)), validate_crcs=True).records:
+    for record in _records(buf):  # the summary's CRC is checked below
         if isinstance(record, Message):
             counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
             start = record.log_time if start is None else min(start, record.log_time)
@@ -272,7 +356,11 @@ def log_arrays(
     out: dict[str, np.ndarray] = {}
     for f in fields:
         dtype = np.int64 if f == "log_time" else np.float64
-        out[f] = np.asarray(rows[f], dtype=dtype)
+        try:
+            out[f] = np.asarray(rows[f], dtype=dtype)
+        except (TypeError, ValueError, OverflowError) as e:
+            raise TaskFileError(None, f"{contents.path}: {f} of {topic} is not one number, or "
+                                f"the same count of numbers, in every message ({e})") from e
     return out
 
 
