@@ -138,7 +138,7 @@ def test_oversized_record_is_refused_before_it_is_read(tmp_path: Path, opcode: O
     out = cli_output(result)
     assert result.exit_code == 2, out
     assert str(path) in out and f"{opcode.name} record has length {length}" in out, out
-    assert f"at most {MAX_RECORD_BYTES:,} bytes" in out
+    assert f"exceeds limit {MAX_RECORD_BYTES} bytes" in out
 
 
 # ---------------------------------------------------------------------------- --torques

@@ -48,8 +48,9 @@ __all__ = ["MAX_CHUNK_BYTES", "MAX_RECORD_BYTES", "LogContents", "log_arrays", "
 # Our writer closes a chunk at 1 MiB and the mcap CLI at 4 MiB; 64 MiB leaves room for other
 # writers while bounding what one chunk takes to decompress and split into records.
 MAX_CHUNK_BYTES = 64 << 20
-# Largest record read whole: a chunk (compressed, so at most about its uncompressed size) or
-# an attachment (a task file or a URDF, read at most 8 MiB each) or metadata record.
+# Largest record read whole: a chunk (compressed, so at most about its uncompressed size), an
+# attachment (our writer attaches the task file, read within 1 MiB, and the URDF, within
+# 8 MiB) or a metadata record.
 MAX_RECORD_BYTES = MAX_CHUNK_BYTES + (1 << 20)
 # The zstd window (the memory a frame makes the decompressor reserve) a chunk can need is at
 # most the chunk itself.
@@ -91,8 +92,8 @@ def _fail(path: Path, e: BaseException) -> TaskFileError:
     if isinstance(e, _TooLargeError):
         return TaskFileError(None, f"{path}: {e}")
     if isinstance(e, RecordLengthLimitExceeded):
-        return TaskFileError(None, f"{path}: {e} bytes: at most {MAX_RECORD_BYTES:,} bytes are "
-                             "read of one record (an MCAP log hybridtask writes stays far below)")
+        return TaskFileError(None, f"{path}: {e} bytes (the largest record of a log "
+                             "hybridtask writes is an attachment of at most 8 MiB)")
     if isinstance(e, OSError):
         return TaskFileError(None, f"{path}: cannot read the MCAP log: {e.strerror or e}")
     if isinstance(e, CRCValidationError):
@@ -144,7 +145,11 @@ class LogContents:
         return (self.end_time - self.start_time) / _NS
 
     def messages(self, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
-        """``(log_time ns, decoded JSON)`` of every message on ``topic``, in log-time order."""
+        """``(log_time ns, decoded JSON)`` of every message on ``topic``, in file order.
+
+        hybridtask writes its messages in log-time order; a file that does not is read as it is
+        (checks such as ``simulate --torques`` report times that go backwards).
+        """
         if topic not in self.topics:
             raise UnknownNameError(None, "topic", topic, self.topics)
         return _iter_messages(self.path, topic)
@@ -155,7 +160,7 @@ def _inflate(chunk: Chunk, index: int) -> Chunk:
     size = chunk.uncompressed_size
     if size > MAX_CHUNK_BYTES:
         raise _TooLargeError(f"chunk {index} declares {size:,} uncompressed bytes; at most "
-                        f"{MAX_CHUNK_BYTES:,} are read (hybridtask writes 1 MiB chunks)")
+                             f"{MAX_CHUNK_BYTES:,} are read (hybridtask writes 1 MiB chunks)")
     if chunk.compression == "":
         data = chunk.data
     elif chunk.compression == "zstd":
