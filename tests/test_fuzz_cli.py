@@ -50,9 +50,9 @@ MAX_SHOWN_CHARS = 3000  # of the offending input, in a failure message
 
 # Examples per strategy. Invalid inputs are rejected in milliseconds; a mutated task that
 # stays valid costs a full validate (up to 2 s), hence fewer of those per built-in task.
-BYTES_EXAMPLES = 150
-YAMLISH_EXAMPLES = 200
-MUTATION_EXAMPLES = 14
+BYTES_EXAMPLES = 300
+YAMLISH_EXAMPLES = 500
+MUTATION_EXAMPLES = 60
 
 
 
@@ -319,6 +319,10 @@ EXPR_TOKENS = ("+", "-", "*", "/", "^", "**", "(", ")", ",", "1e308", "1e-308", 
                "acos(2)", "atan2(0,0)", "max(", "min(", ">=", "<=", "==", "<", "%", "[", "]",
                ".", "'", "lambda", " ", "nan", "inf", *LOOKALIKES)
 
+# The mutations, the ones that tend to keep a task well-formed (so reach the numerics) twice.
+OPERATIONS = ("delete", "replace", "wrap", "list", "key", "graft", *("scale", "extreme", "splice",
+                                                                     "file") * 2)
+
 Tree = Any
 Path_ = tuple[Any, ...]
 
@@ -374,8 +378,7 @@ def mutate(tree: Tree, draw: st.DrawFn) -> Tree:
     paths = nodes(tree)
     path = draw(st.sampled_from(paths))
     node = get(tree, path)
-    op = draw(st.sampled_from(("delete", "replace", "wrap", "list", "key", "graft", "scale",
-                               "extreme", "splice", "file")))
+    op = draw(st.sampled_from(OPERATIONS))
     if op == "delete" and path:
         del get(tree, path[:-1])[path[-1]]
         return tree
@@ -413,7 +416,8 @@ def mutate(tree: Tree, draw: st.DrawFn) -> Tree:
         source = get(tree, draw(st.sampled_from(paths)))
         return put(tree, path, copy.deepcopy(source))
     if op == "scale" and isinstance(node, (int, float)) and not isinstance(node, bool):
-        return put(tree, path, node * draw(st.sampled_from(FACTORS)))
+        factor = draw(st.sampled_from(FACTORS))
+        return put(tree, path, node * factor if abs(node) < 1e300 else -node)
     if op == "extreme" and isinstance(node, (int, float, str)) and not isinstance(node, bool):
         return put(tree, path, draw(st.sampled_from(EXTREMES)))
     if op == "splice" and isinstance(node, str):
