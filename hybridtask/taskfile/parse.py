@@ -88,7 +88,8 @@ class _Parser:
         return tuple(float(item) for item in value)
 
     def resolve(self, value: str) -> Path:
-        return (self.base / Path(value)).resolve()
+        """A path of the task file made absolute; its links are followed when it is read."""
+        return (self.base / Path(value)).absolute()
 
     def define(self, path: FieldPath, name: str, kind: str) -> None:
         """Register a symbol; reject reserved names and collisions with earlier symbols."""
