@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import casadi
 import pytest
@@ -82,12 +81,39 @@ def test_symbols_are_used() -> None:
     assert not casadi.depends_on(sx, SYMBOLS["s_D"])
 
 
-def test_power_tower_is_a_constant_and_fast() -> None:
-    start = time.perf_counter()
-    sx = parse_expression(Expr("9^9^9^9", HERE), {})
-    assert time.perf_counter() - start < 1.0
-    assert sx.is_constant()
-    assert math.isinf(float(casadi.evalf(sx)))
+def test_power_tower_is_refused_whole_without_evaluating_it() -> None:
+    with pytest.raises(ExpressionError, match=r"'9\^9\^9\^9\^9\^9' evaluates to inf") as info:
+        parse_expression(Expr("x + 9^9^9^9^9^9", HERE), SYMBOLS)
+    assert info.value.location == HERE.shifted(4)  # the largest part that is inf
+
+
+@pytest.mark.parametrize(
+    ("text", "column", "part"),
+    [
+        ("9^9^9-9^9^9", 0, "'9^9^9' evaluates to inf"),  # would fold to 0
+        ("x + 0*(9^9^9)", 7, "'9^9^9' evaluates to inf"),  # would fold to 0
+        ("x - 2^1024 + 2^1024", 4, "'2^1024' evaluates to inf"),
+        ("s_D/0", 0, "'s_D/0' evaluates to inf"),  # CasADi folds it to inf
+        ("y + sqrt(-1)", 4, "'sqrt(-1)' evaluates to nan"),
+        ("max(log(0), x)", 4, "'log(0)' evaluates to -inf"),
+        ("-(9^9^9)", 0, "'-(9^9^9)' evaluates to -inf"),
+        ("x <= exp(1000)", 5, "'exp(1000)' evaluates to inf"),
+        ("x + 1e400", 4, "number is too large"),
+    ],
+)
+def test_non_finite_constant_parts_are_refused(text: str, column: int, part: str) -> None:
+    with pytest.raises(ExpressionError) as info:
+        parse_expression(Expr(text, HERE), SYMBOLS, allow_comparison=True)
+    assert part in info.value.reason
+    assert info.value.location == HERE.shifted(column)
+
+
+def test_parameters_substituted_as_constants_must_not_overflow() -> None:
+    symbols = {**SYMBOLS, "g": casadi.SX(1e300)}
+    with pytest.raises(ExpressionError, match="'g\\*g' evaluates to inf") as info:
+        parse_expression(Expr("x + g*g", HERE), symbols)
+    assert info.value.location == HERE.shifted(4)
+    assert value("1e300*1e8/1e10") == pytest.approx(1e298)  # finite at every step
 
 
 def test_huge_literal_is_rejected() -> None:
@@ -168,12 +194,27 @@ def test_unknown_function() -> None:
     assert "sqrt" in info.value.available
 
 
-def test_columns_account_for_caret_and_unicode() -> None:
+def test_columns_account_for_caret() -> None:
     error = _fails("x^2^2 + y % 3")
     assert error.location == HERE.shifted(10)
-    with pytest.raises(UnknownNameError) as info:
-        parse_expression(Expr("x + ä + β", HERE), SYMBOLS)
-    assert info.value.location == HERE.shifted(4)
+
+
+@pytest.mark.parametrize(
+    ("text", "column", "reason"),
+    [
+        ("ｓｉｎ(x)", 0, "identifiers must be ASCII; 'ｓｉｎ' looks like 'sin'"),
+        ("2*𝐫", 2, "identifiers must be ASCII; '𝐫' looks like 'r'"),
+        ("x + s_Ｄ_dot", 6, "identifiers must be ASCII; 's_Ｄ_dot' looks like 's_D_dot'"),
+        ("x + ä + β", 4, "identifiers must be ASCII; 'ä' (U+00E4 LATIN SMALL LETTER A WITH"),
+        ("xé", 1, "'xé' has 'é' (U+00E9"),
+        ("s_D²", 3, "character '²' (U+00B2 SUPERSCRIPT TWO) is not allowed"),
+        ("x\u00a0+ 1", 1, "NO-BREAK SPACE"),
+    ],
+)
+def test_non_ascii_is_refused_where_it_is(text: str, column: int, reason: str) -> None:
+    error = _fails(text)
+    assert reason in error.reason
+    assert error.location == HERE.shifted(column)
 
 
 def test_length_and_size_bounds() -> None:

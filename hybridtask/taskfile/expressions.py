@@ -1,14 +1,18 @@
 """The task files' expression language, compiled to CasADi SX through a whitelisted AST.
 
 Numbers, symbols, ``pi``, ``+ - * / ^ **``, unary ``+ -``, parentheses and the functions of
-:data:`FUNCTIONS`; optionally one top-level ``<=`` or ``>=``. Nothing is ever evaluated in
-Python: numbers become CasADi constants, so ``9^9^9^9`` is just ``inf``.
+:data:`FUNCTIONS`; optionally one top-level ``<=`` or ``>=``. The text is ASCII only, so no
+identifier is silently NFKC-normalised by Python (``ｓｉｎ`` is not ``sin``). Nothing is ever
+evaluated in Python: numbers become CasADi constants, which CasADi folds as they are built;
+a constant part that folds to NaN or inf (``9^9^9``, ``1/0``) is refused where it is written,
+before a later fold can hide it (``9^9^9 - 9^9^9`` would fold to 0).
 """
 
 from __future__ import annotations
 
 import ast
 import math
+import unicodedata
 from collections.abc import Callable, Mapping
 
 import casadi
@@ -24,6 +28,8 @@ __all__ = [
     "RESERVED_NAMES",
     "as_expr",
     "evaluate_constant",
+    "expression_names",
+    "non_ascii_problem",
     "parse_expression",
 ]
 
@@ -161,6 +167,29 @@ class _Compiler:
         what = _CONSTRUCTS.get(type(node), type(node).__name__)
         return self.fail(node, f"{what} is not allowed in an expression")
 
+    def folded(
+        self, node: ast.AST, result: casadi.SX, operands: list[tuple[ast.AST, casadi.SX]]
+    ) -> casadi.SX:
+        """``result`` of ``node``, unless an operand is a NaN/inf constant that it hides.
+
+        A non-finite constant ``node`` is left for its parent to report (the largest
+        non-finite constant part is the one named), so ``9^9^9^9`` is blamed whole.
+        """
+        if not _non_finite(result):
+            for operand, value in operands:
+                if _non_finite(value):
+                    raise self.not_finite(operand, value)
+        return result
+
+    def not_finite(self, node: ast.AST, value: casadi.SX) -> ExpressionError:
+        start, end = self.column(node), self.column(node, end=True)
+        part = self.expr.text[start:end].strip() or self.expr.text
+        return ExpressionError(
+            self.expr.at(start),
+            f"'{part}' evaluates to {float(value)}; a constant part of an expression must be "
+            "finite (within ±1.8e308, no division by zero, no root or log of a negative)",
+        )
+
     def convert(self, node: ast.AST, depth: int = 0) -> casadi.SX:
         if depth > MAX_DEPTH:
             raise self.fail(node, f"expression is nested deeper than {MAX_DEPTH} levels")
@@ -173,7 +202,7 @@ class _Compiler:
         if isinstance(node, ast.UnaryOp):
             operand = self.convert(node.operand, depth + 1)
             if isinstance(node.op, ast.USub):
-                return -operand
+                return self.folded(node, -operand, [(node.operand, operand)])
             if isinstance(node.op, ast.UAdd):
                 return operand
             raise self.fail(node, f"operator '{_OPERATOR_TEXT[type(node.op)]}' is not allowed")
@@ -193,6 +222,7 @@ class _Compiler:
             spine.append(current)
             current = current.left
         result = self.convert(current, depth + 1)
+        left: ast.AST = current
         for item in reversed(spine):
             op = _BINARY.get(type(item.op))
             if op is None:
@@ -203,7 +233,9 @@ class _Compiler:
                     self.expr.at(index),
                     f"operator '{_OPERATOR_TEXT[type(item.op)]}' is not allowed (use + - * / ^)",
                 )
-            result = op(result, self.convert(item.right, depth + 1))
+            right = self.convert(item.right, depth + 1)
+            result = self.folded(item, op(result, right), [(left, result), (item.right, right)])
+            left = item
         return result
 
     def constant(self, node: ast.Constant) -> casadi.SX:
@@ -211,9 +243,12 @@ class _Compiler:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self.forbidden(node)
         try:
-            return casadi.SX(float(value))
+            number = float(value)
         except OverflowError as e:
             raise self.fail(node, "number is too large") from e
+        if not math.isfinite(number):  # a float literal beyond the range, e.g. 1e400
+            raise self.fail(node, f"number is too large (it is {number} as a float)")
+        return casadi.SX(number)
 
     def name(self, node: ast.Name) -> casadi.SX:
         if node.id in self.symbols:
@@ -248,7 +283,8 @@ class _Compiler:
             raise self.fail(
                 node.func, f"{name}() takes {arity} argument{plural}, got {len(node.args)}"
             )
-        return function(*(self.convert(arg, depth + 1) for arg in node.args))
+        args = [self.convert(arg, depth + 1) for arg in node.args]
+        return self.folded(node, function(*args), list(zip(node.args, args, strict=True)))
 
     def comparison(self, node: ast.Compare) -> casadi.SX:
         if len(node.ops) != 1:
@@ -260,7 +296,44 @@ class _Compiler:
                 f"comparison '{_OPERATOR_TEXT[type(op)]}' is not allowed (use <= or >=)",
             )
         lhs, rhs = self.convert(node.left, 1), self.convert(node.comparators[0], 1)
-        return rhs - lhs if isinstance(op, ast.LtE) else lhs - rhs
+        margin = rhs - lhs if isinstance(op, ast.LtE) else lhs - rhs
+        return self.folded(node, margin, [(node.left, lhs), (node.comparators[0], rhs)])
+
+
+def _non_finite(value: casadi.SX) -> bool:
+    """True for a CasADi constant that is NaN or ±inf."""
+    return bool(value.is_constant()) and not math.isfinite(float(value))
+
+
+def _is_name_character(char: str) -> bool:
+    return ("_" + char).isidentifier()
+
+
+def non_ascii_problem(text: str) -> tuple[int, str] | None:
+    """(0-based index, reason) of the first non-ASCII character of ``text``, else None.
+
+    Python folds identifiers by NFKC, so ``ｓｉｎ`` (fullwidth) or ``𝐫`` (mathematical bold)
+    would silently be ``sin`` and ``r``: names are ASCII only, and so is every expression.
+    """
+    index = next((i for i, char in enumerate(text) if not char.isascii()), None)
+    if index is None:
+        return None
+    char = text[index]
+    code = f"U+{ord(char):04X} {unicodedata.name(char, 'unnamed character')}"
+    if not _is_name_character(char):
+        return index, f"character '{char}' ({code}) is not allowed: expressions are ASCII"
+    start, end = index, index + 1
+    while start > 0 and _is_name_character(text[start - 1]):
+        start -= 1
+    while end < len(text) and _is_name_character(text[end]):
+        end += 1
+    name = text[start:end]
+    folded = unicodedata.normalize("NFKC", name)
+    if folded.isascii() and folded.isidentifier():
+        return index, f"identifiers must be ASCII; '{name}' looks like '{folded}'"
+    if name == char:
+        return index, f"identifiers must be ASCII; '{char}' ({code}) is not"
+    return index, f"identifiers must be ASCII; '{name}' has '{char}' ({code})"
 
 
 def _translate(text: str) -> tuple[str, list[int]]:
@@ -290,6 +363,9 @@ def parse_expression(
         )
     if not text.strip():
         raise ExpressionError(expr.location, "empty expression")
+    problem = non_ascii_problem(text)
+    if problem is not None:
+        raise ExpressionError(expr.at(problem[0]), problem[1])
     parsed, positions = _translate(text)
     compiler = _Compiler(expr, parsed, positions, symbols)
     try:
@@ -313,8 +389,12 @@ def parse_expression(
 
 def _compile_body(compiler: _Compiler, body: ast.expr, allow_comparison: bool) -> casadi.SX:
     if isinstance(body, ast.Compare) and allow_comparison:
-        return compiler.comparison(body)
-    return compiler.convert(body)
+        result = compiler.comparison(body)
+    else:
+        result = compiler.convert(body)
+    if _non_finite(result):
+        raise compiler.not_finite(body, result)
+    return result
 
 
 def evaluate_constant(expr: Expr, parameters: Mapping[str, float]) -> float:
@@ -322,9 +402,12 @@ def evaluate_constant(expr: Expr, parameters: Mapping[str, float]) -> float:
     symbols = {name: casadi.SX(float(value)) for name, value in parameters.items()}
     result = parse_expression(expr, symbols)
     try:
-        value = float(casadi.evalf(result))
+        return float(casadi.evalf(result))  # finite: parse_expression refuses NaN and inf
     except RuntimeError as e:
         raise ExpressionError(expr.location, "expression is not constant") from e
-    if not math.isfinite(value):
-        raise ExpressionError(expr.location, f"expression '{expr.text}' evaluates to {value}")
-    return value
+
+
+def expression_names(expr: Expr) -> frozenset[str]:
+    """The names an expression uses (of an expression that :func:`parse_expression` took)."""
+    tree = ast.parse(_translate(expr.text)[0], mode="eval")
+    return frozenset(node.id for node in ast.walk(tree) if isinstance(node, ast.Name))

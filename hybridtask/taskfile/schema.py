@@ -12,7 +12,8 @@ from typing import Any
 import jsonschema
 from jsonschema.exceptions import ValidationError
 
-from hybridtask.errors import TaskFileError
+from hybridtask.errors import Location, TaskFileError
+from hybridtask.taskfile.expressions import non_ascii_problem
 from hybridtask.taskfile.loader import Document, FieldPath
 
 __all__ = ["SCHEMA_RESOURCE", "load_schema", "validate_schema"]
@@ -29,6 +30,7 @@ _TYPE_NAMES = {
     "null": "nothing",
 }
 _OWN_LEVEL = {"type", "required", "const", "enum"}
+_IDENTIFIER = "^[A-Za-z_][A-Za-z0-9_]*$"  # the schema's pattern of every name
 
 
 @cache
@@ -132,6 +134,23 @@ def _leaves(error: ValidationError) -> Iterable[tuple[ValidationError, str | Non
     yield error, f"expected {expected}, got {_describe(instance)}"
 
 
+def _name_reason(name: str) -> str:
+    """Why ``name`` is not a valid name of the task (the names the schema restricts)."""
+    problem = non_ascii_problem(name)
+    if problem is not None:
+        return f"invalid name '{name}': {problem[1]}"
+    return (
+        f"invalid name '{name}': expected an identifier "
+        "(letters, digits and _, not starting with a digit)"
+    )
+
+
+def _name_column(name: object) -> int:
+    """Offset of the character of a name to point at: its first non-ASCII one, else 0."""
+    problem = non_ascii_problem(name) if isinstance(name, str) else None
+    return 0 if problem is None else problem[0]
+
+
 def _message(error: ValidationError, doc: Document) -> tuple[FieldPath, str, bool]:
     """(field path, message, whether to point at the key) for one leaf error."""
     path: FieldPath = tuple(error.absolute_path)
@@ -140,14 +159,7 @@ def _message(error: ValidationError, doc: Document) -> tuple[FieldPath, str, boo
     instance: Any = error.instance
     schema: Any = error.schema
     if "propertyNames" in error.absolute_schema_path:
-        return (
-            (*path, instance),
-            (
-                f"invalid name '{instance}': expected an identifier "
-                "(letters, digits and _, not starting with a digit)"
-            ),
-            True,
-        )
+        return (*path, instance), _name_reason(str(instance)), True
     if kind == "additionalProperties":
         allowed = list(schema.get("properties", {}))
         extra = [key for key in instance if key not in allowed]
@@ -183,6 +195,8 @@ def _message(error: ValidationError, doc: Document) -> tuple[FieldPath, str, boo
         return path, f"expected one of {options}; got {_describe(instance)}", False
     if kind == "const":
         return path, f"expected {value!r}, got {_describe(instance)}", False
+    if kind == "pattern" and value == _IDENTIFIER:
+        return path, _name_reason(str(instance)), False
     if kind == "pattern":
         return path, f"expected text matching {value}, got {_describe(instance)}", False
     if kind == "minLength":
@@ -200,14 +214,16 @@ def validate_schema(doc: Document) -> None:
             doc.location(()),
             f"expected a mapping of task fields at the top level, got {_describe(doc.data)}",
         )
-    candidates: list[tuple[tuple[int, int, int], FieldPath, str, bool]] = []
+    candidates: list[tuple[tuple[int, int, int], Location, str]] = []
     for error in _validator().iter_errors(doc.data):
         for leaf, override in list(_leaves(error)) or [(error, None)]:
             path, reason, key = _message(leaf, doc)
             if override is not None:
                 path, reason, key = tuple(leaf.absolute_path), override, False
             where = doc.key_location(path) if key else doc.location(path)
-            candidates.append(((-len(path), where.line, where.column), path, reason, key))
+            if leaf.validator == "pattern" and leaf.validator_value == _IDENTIFIER:
+                where = where.shifted(_name_column(leaf.instance))
+            candidates.append(((-len(path), where.line, where.column), where, reason))
     if candidates:
-        _, path, reason, key = min(candidates, key=lambda item: item[0])
-        raise doc.error(path, reason, key=key)
+        _, where, reason = min(candidates, key=lambda item: item[0])
+        raise TaskFileError(where, reason)
