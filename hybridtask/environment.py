@@ -8,6 +8,9 @@ From the task's expressions, CasADi builds once, by automatic differentiation:
 - B_E(s_D) and n_E(s_D, ṡ_D) of (14b) from K_E, P_E, R_E and extra forces.
 
 All of it is one compiled function of (s, ṡ); :meth:`EnvironmentModel.terms` evaluates it.
+Each expression of the task, with the derivatives of it the model takes, is also a function
+of its own, so a NaN or inf is blamed on the expression that makes it: at s₀ when the model is
+built, and along any states with :meth:`EnvironmentModel.first_non_finite`.
 """
 
 from __future__ import annotations
@@ -20,17 +23,28 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.buffered import BufferedFunction
-from hybridtask.errors import TaskFileError
+from hybridtask.errors import NonFiniteError, TaskFileError
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
 
 __all__ = [
+    "MAX_CHECK_SAMPLES",
+    "NON_FINITE_HINT",
     "EnvironmentEnergy",
     "EnvironmentModel",
     "EnvironmentTerms",
+    "NonFinite",
     "SymbolicTerms",
     "elementary_rotation",
 ]
+
+#: states per batched evaluation of :meth:`EnvironmentModel.first_non_finite`: its result
+#: is 3 counts per expression and state, so a chunk stays below a few MB for any task
+MAX_CHECK_SAMPLES = 4096
+#: why a NaN or inf of an expression is refused (the end of each such message)
+NON_FINITE_HINT = ("every expression of the environment, and each derivative of it that the "
+                   "model takes, must be finite wherever the task goes (not a square root "
+                   "or logarithm of a negative number, a division by zero, an overflow)")
 
 
 class EnvironmentTerms(NamedTuple):
@@ -89,8 +103,43 @@ def _vee(omega_hat: ca.SX) -> ca.SX:
     return ca.vertcat(skew[2, 1], skew[0, 2], skew[1, 0])
 
 
-def _column(exprs: tuple[Expr, ...], symbols: Mapping[str, ca.SX]) -> ca.SX:
-    return ca.vertcat(*[parse_expression(x, symbols) for x in exprs])
+class _Field(NamedTuple):
+    """One expression of the task and the derivatives of it that the model uses."""
+
+    expr: Expr
+    parts: tuple[ca.SX, ca.SX, ca.SX]  # value, first and second derivatives (dense columns)
+    labels: tuple[tuple[str, ...], tuple[str, ...]]  # names of the derivatives (1st, 2nd)
+
+
+class NonFinite(NamedTuple):
+    """The first NaN or inf of :meth:`EnvironmentModel.first_non_finite`."""
+
+    expr: Expr
+    sample: int  # index of the state among those checked
+    what: str  # the expression, or which of its derivatives
+    value: float  # nan, inf or -inf
+
+
+def _derivatives(value: ca.SX, first: tuple[ca.SX, list[str]] | None,
+                 second: tuple[ca.SX, list[str]] | None) -> tuple[ca.SX, ca.SX, list[str],
+                                                                  list[str]]:
+    """∂value/∂x (first) and ∂²value/∂x∂y (second), dense columns, with their names."""
+    if first is None:
+        return ca.SX(0, 1), ca.SX(0, 1), [], []
+    x, x_names = first
+    gradient = ca.densify(ca.gradient(value, x))
+    first_labels = [f"∂/∂{n}" for n in x_names]
+    if second is None:
+        return gradient, ca.SX(0, 1), first_labels, []
+    y, y_names = second
+    hessian = ca.vec(ca.densify(ca.jacobian(gradient, y)))  # column-major: (i, j) at j·n + i
+    second_labels = [f"∂²/∂{a}∂{b}" for b in y_names for a in x_names]
+    return gradient, hessian, first_labels, second_labels
+
+
+def _finite_count(part: ca.SX) -> ca.SX:
+    """How many entries of ``part`` are finite (|x| < inf is false for NaN and ±inf)."""
+    return ca.sum1(ca.fabs(part) < ca.inf) if part.numel() else ca.SX(0)
 
 
 class EnvironmentModel:
@@ -124,6 +173,12 @@ class EnvironmentModel:
             sym[name] = self._s[i]
             sym[f"{name}_dot"] = self._sd[i]
         self._symbols = sym
+        self._parsed: dict[Expr, ca.SX] = {}
+        self._fields = self._build_fields()
+        self._build_finite_check()
+        initial = self.first_non_finite(self.s0[None, :], self.sdot0[None, :])
+        if initial is not None:
+            raise self.non_finite_error(initial, self.s0, self.sdot0, "at the initial state")
         self._build_kinematics()
         self._build_forces()
         self._build_dynamics()
@@ -142,14 +197,70 @@ class EnvironmentModel:
 
     # -- construction -------------------------------------------------------------------------
 
+    def _expr(self, expr: Expr) -> ca.SX:
+        """``expr`` compiled over the model's symbols (once)."""
+        if expr not in self._parsed:
+            self._parsed[expr] = parse_expression(expr, self._symbols)
+        return self._parsed[expr]
+
+    def _column(self, exprs: tuple[Expr, ...]) -> ca.SX:
+        return ca.vertcat(*[self._expr(x) for x in exprs])
+
+    def _build_fields(self) -> list[_Field]:
+        """Every expression, in the order of the file, with the derivatives the model takes.
+
+        Γ(s): ∂/∂s for T (5) and ∂²/∂s² for Ṫṡ; K_E: ∂/∂(s_D, ṡ_D) and ∂²/∂(s_D, ṡ_D)∂ṡ_D
+        for B_E and c_E (10b); P_E: ∂/∂s_D; R_E: ∂/∂ṡ_D (14b); the rest by value.
+        """
+        spec, k = self.spec, self.k
+        s_names = list(self.names)
+        sd_names = [f"{n}_dot" for n in self.names]
+        s = (self._s, s_names)
+        s_D, sd_D = (self._s[k:], s_names[k:]), (self._sd[k:], sd_names[k:])
+        both_D = (ca.vertcat(self._s[k:], self._sd[k:]), s_names[k:] + sd_names[k:])
+        plan: list[tuple[Expr, tuple[ca.SX, list[str]] | None,
+                         tuple[ca.SX, list[str]] | None]] = []
+        plan += [(x, s, s) for x in (*spec.pose.position, *(r.angle for r in spec.pose.rotation))]
+        for columns in (spec.reaction, spec.active):
+            plan += [(x, None, None) for column in (columns or {}).values() for x in column]
+        plan += [(x, None, None) for x in (spec.weight_linear, spec.weight_angular)
+                 if x is not None]
+        if spec.lagrangian is not None:
+            lag = spec.lagrangian
+            plan += [(lag.kinetic, both_D, sd_D), (lag.potential, s_D, None),
+                     (lag.dissipation, sd_D, None)]
+            plan += [(x, None, None) for x in lag.force.values()]
+        fields = []
+        for expr, first, second in plan:
+            value = self._expr(expr)
+            d1, d2, l1, l2 = _derivatives(value, first, second)
+            fields.append(_Field(expr, (ca.densify(value), d1, d2), (tuple(l1), tuple(l2))))
+        return fields
+
+    def _build_finite_check(self) -> None:
+        """Functions of (s, ṡ) counting the finite entries of each part that is not constant.
+
+        (A constant part is finite: the parser refuses NaN and inf constants.)
+        """
+        x = ca.vertcat(self._s, self._sd)
+        self._checked = [(i, order) for i, field in enumerate(self._fields)
+                         for order, part in enumerate(field.parts)
+                         if part.numel() and ca.depends_on(part, x)]
+        counts = [_finite_count(self._fields[i].parts[order]) for i, order in self._checked]
+        self._expected = np.array([self._fields[i].parts[order].numel()
+                                   for i, order in self._checked], dtype=float)
+        self._counts_fn = ca.Function("environment_finite_parts", [x],
+                                      [ca.vertcat(*counts) if counts else ca.SX(0, 1)])
+        self._total_fn = ca.Function("environment_finite", [x], [ca.sum1(ca.vertcat(0, *counts))])
+        self._total_evals: dict[int, BufferedFunction] = {}
+
     def _build_kinematics(self) -> None:
         pose = self.spec.pose
         s, sd = self._s, self._sd
-        self._position = _column(pose.position, self._symbols)
+        self._position = self._column(pose.position)
         R = ca.SX.eye(3)
         for rot in pose.rotation:
-            R = ca.mtimes(R, elementary_rotation(rot.axis, parse_expression(rot.angle,
-                                                                             self._symbols)))
+            R = ca.mtimes(R, elementary_rotation(rot.axis, self._expr(rot.angle)))
         self._rotation = R
         for name, x in (("position", self._position), ("rotation", R)):
             if ca.depends_on(x, sd):
@@ -162,8 +273,8 @@ class EnvironmentModel:
         self._Tdot_sdot = ca.jtimes(ca.mtimes(self._T, sd), s, sd) if self.e else ca.SX(6, 1)
         wl = self.spec.weight_linear
         wa = self.spec.weight_angular
-        w_lin = parse_expression(wl, self._symbols) if wl is not None else ca.SX(1.0)
-        w_ang = parse_expression(wa, self._symbols) if wa is not None else ca.SX(1.0)
+        w_lin = self._expr(wl) if wl is not None else ca.SX(1.0)
+        w_ang = self._expr(wa) if wa is not None else ca.SX(1.0)
         self._W = ca.diag(ca.vertcat(w_lin, w_lin, w_lin, w_ang, w_ang, w_ang))
 
     def _pseudo_terms(self) -> tuple[ca.SX, ca.SX]:
@@ -180,7 +291,7 @@ class EnvironmentModel:
         pinv_t, projector = self._pseudo_terms()
         if spec.reaction is not None:
             self.reaction_names = tuple(spec.reaction)
-            cols = [_column(c, self._symbols) for c in spec.reaction.values()]
+            cols = [self._column(c) for c in spec.reaction.values()]
             self._Y_R = ca.horzcat(*cols) if cols else ca.SX(6, 0)
             self.reaction_selection: tuple[int, ...] | None = None
         else:
@@ -197,7 +308,7 @@ class EnvironmentModel:
             self._Y_R = projector[:, sel] if n_r else ca.SX(6, 0)
         if spec.active is not None:
             self.active_names = tuple(spec.active)
-            cols = [_column(c, self._symbols) for c in spec.active.values()]
+            cols = [self._column(c) for c in spec.active.values()]
             self._Y_A = ca.horzcat(*cols) if cols else ca.SX(6, 0)
         else:
             self.active_names = tuple(f"lambda_{n}" for n in self.names_D)
@@ -216,9 +327,7 @@ class EnvironmentModel:
             self._B_E, self._n_E = ca.SX(0, 0), ca.SX(0, 1)
             self._K_E = self._P_E = self._dissipated_power = ca.SX(0.0)
             return
-        K = parse_expression(lag.kinetic, self._symbols)
-        P = parse_expression(lag.potential, self._symbols)
-        R = parse_expression(lag.dissipation, self._symbols)
+        K, P, R = (self._expr(x) for x in (lag.kinetic, lag.potential, lag.dissipation))
         s_K, sd_K = self._s[:k], self._sd[:k]
         for what, x, e in (("kinetic", K, lag.kinetic), ("potential", P, lag.potential),
                            ("dissipation", R, lag.dissipation)):
@@ -241,7 +350,7 @@ class EnvironmentModel:
                                 f"rates: it has a constant or linear term at {sd_zero}")
         extra = ca.SX.zeros(d)
         for name, e in lag.force.items():
-            extra[self.names_D.index(name)] = parse_expression(e, self._symbols)
+            extra[self.names_D.index(name)] = self._expr(e)
         dK_dsd = ca.gradient(K, sdD)
         c_E = ca.mtimes(ca.jacobian(dK_dsd, sD), sdD) - ca.gradient(K, sD)
         dR = ca.gradient(R, sdD)
@@ -265,14 +374,63 @@ class EnvironmentModel:
             i += rows * cols
         return EnvironmentTerms(*out)
 
+    def first_non_finite(self, s: ArrayLike, sdot: ArrayLike) -> NonFinite | None:
+        """The first expression (or derivative) that is NaN/inf over states ``s``, ``sdot``.
+
+        ``s`` and ``sdot`` are (N, e): one state a row. The states are taken in order, and at
+        each the expressions in the order of the file; evaluated in batches of
+        :data:`MAX_CHECK_SAMPLES` states.
+        """
+        states = np.column_stack((np.asarray(s, dtype=float).reshape(-1, self.e),
+                                  np.asarray(sdot, dtype=float).reshape(-1, self.e)))
+        total = self._expected.sum()
+        for start in range(0, len(states), MAX_CHECK_SAMPLES):
+            chunk = states[start:start + MAX_CHECK_SAMPLES]
+            n = len(chunk)
+            if n not in self._total_evals:
+                self._total_evals[n] = BufferedFunction(self._total_fn.map(n))
+            bad = np.flatnonzero(self._total_evals[n](chunk.T) != total)
+            if bad.size:
+                return self._describe(start + int(bad[0]), chunk[bad[0]])
+        return None
+
+    def _describe(self, sample: int, state: NDArray[np.float64]) -> NonFinite:
+        """The first part (value, 1st or 2nd derivatives of a field) not finite at ``state``."""
+        counts = np.asarray(self._counts_fn(state), dtype=float).ravel()
+        i, order = self._checked[int(np.argmax(counts != self._expected))]
+        field = self._fields[i]
+        probe = ca.Function("probe", [ca.vertcat(self._s, self._sd)], [field.parts[order]])
+        values = np.asarray(probe(state), dtype=float).ravel()
+        entry = int(np.argmax(~np.isfinite(values)))
+        text = f"'{field.expr.text}'"
+        what = text if order == 0 else f"the derivative {field.labels[order - 1][entry]} of {text}"
+        return NonFinite(field.expr, sample, what, float(values[entry]))
+
+    def state_text(self, s: ArrayLike, sdot: ArrayLike) -> str:
+        """``s_D = 0.5, s_D_dot = 1`` for messages."""
+        return ", ".join(f"{n} = {v:.6g}" for n, v in zip(
+            (*self.names, *(f"{n}_dot" for n in self.names)),
+            np.concatenate((np.ravel(s), np.ravel(sdot))), strict=True))
+
+    def non_finite_error(self, finding: NonFinite, s: ArrayLike, sdot: ArrayLike,
+                         when: str) -> NonFiniteError:
+        """The error of ``finding`` at (s, ṡ), blamed on its expression; ``when``: 'at ...'."""
+        return NonFiniteError(
+            finding.expr.location,
+            f"{finding.what} is {finding.value} {when} ({self.state_text(s, sdot)}): "
+            f"{NON_FINITE_HINT}",
+            tuple(float(x) for x in np.ravel(s)), tuple(float(x) for x in np.ravel(sdot)))
+
     def _raise_not_finite(self, flat: NDArray[np.float64], s: ArrayLike, sdot: ArrayLike) -> None:
-        """Name the quantity that is NaN/inf, where it is declared, and the state."""
+        """Name the expression that is NaN/inf (else the quantity), where it is, and the state."""
+        finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))
+        if finding is not None:
+            raise self.non_finite_error(finding, s, sdot, "at")
         spec = self.spec
+        lag = spec.lagrangian.location if spec.lagrangian else spec.location
         sources = [("T(s) = ∂v/∂ṡ", spec.pose.location), ("Ṫṡ", spec.pose.location),
                    ("Y_R", spec.location), ("Y_A", spec.location),
-                   ("B_E (the kinetic energy's Hessian)", spec.lagrangian.location
-                    if spec.lagrangian else spec.location),
-                   ("n_E", spec.lagrangian.location if spec.lagrangian else spec.location),
+                   ("B_E (the kinetic energy's Hessian)", lag), ("n_E", lag),
                    ("pose position", spec.pose.location), ("pose rotation", spec.pose.location)]
         i, bad = 0, sources[0]
         for source, (rows, cols) in zip(sources, self._shapes, strict=True):
@@ -281,40 +439,11 @@ class EnvironmentModel:
                 break
             i += rows * cols
         what, location = bad
-        culprit = self._undefined_expression(s, sdot)
-        if culprit is not None:
-            location, what = culprit.location, f"'{culprit.text}' (or its derivative)"
-        state = ", ".join(f"{n} = {v:.6g}" for n, v in zip(
-            (*self.names, *(f"{n}_dot" for n in self.names)),
-            np.concatenate((np.ravel(s), np.ravel(sdot))), strict=True))
-        raise TaskFileError(location, f"{what} is not finite (NaN or inf) at {state}: an "
-                            "expression is undefined there (a square root or logarithm of a "
-                            "negative number, a division by zero, an overflow)")
-
-    def _expressions(self) -> list[Expr]:
-        """Every expression of the environment, in the order of the file."""
-        spec = self.spec
-        out = [*spec.pose.position, *(r.angle for r in spec.pose.rotation)]
-        for columns in (spec.reaction, spec.active):
-            for column in (columns or {}).values():
-                out.extend(column)
-        out.extend(x for x in (spec.weight_linear, spec.weight_angular) if x is not None)
-        if spec.lagrangian is not None:
-            lag = spec.lagrangian
-            out.extend((lag.kinetic, lag.potential, lag.dissipation, *lag.force.values()))
-        return out
-
-    def _undefined_expression(self, s: ArrayLike, sdot: ArrayLike) -> Expr | None:
-        """The first expression whose value or gradient is not finite at (s, ṡ)."""
-        x = ca.vertcat(self._s, self._sd)
-        point = np.concatenate((np.ravel(s), np.ravel(sdot)))
-        for expr in self._expressions():
-            value = parse_expression(expr, self._symbols)
-            probe = ca.vertcat(value, ca.gradient(value, x), ca.vec(ca.hessian(value, x)[0]))
-            fn = ca.Function("probe", [x], [ca.densify(probe)])
-            if not np.all(np.isfinite(np.asarray(fn(point)))):
-                return expr
-        return None
+        raise NonFiniteError(
+            location, f"{what} is not finite (NaN or inf) at {self.state_text(s, sdot)}, "
+            "though every expression of the environment and its derivatives are finite "
+            "there: a matrix to invert is singular (the weights, TᵀWT) or a sum overflows",
+            tuple(float(x) for x in np.ravel(s)), tuple(float(x) for x in np.ravel(sdot)))
 
     def energy(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentEnergy:
         """K_E, P_E [J] and the power dissipated by R_E and extra forces [W] (10b)."""

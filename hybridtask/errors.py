@@ -13,6 +13,7 @@ __all__ = [
     "ExpressionError",
     "HybridTaskError",
     "Location",
+    "NonFiniteError",
     "NumericalError",
     "RobotModelError",
     "SingularEnvironmentError",
@@ -65,6 +66,23 @@ class TaskFileError(HybridTaskError):
 
 class ExpressionError(TaskFileError):
     """An expression is not in the task language (bad syntax, forbidden construct)."""
+
+
+class NonFiniteError(TaskFileError):
+    """An expression of the environment (or a derivative of it) is NaN or inf at a state.
+
+    Attributes:
+        s: the environment coordinates where it happened.
+        sdot: their rates.
+    """
+
+    def __init__(
+        self, location: Location | None, reason: str, s: tuple[float, ...],
+        sdot: tuple[float, ...],
+    ) -> None:
+        self.s = s
+        self.sdot = sdot
+        super().__init__(location, reason)
 
 
 class UnknownNameError(TaskFileError):

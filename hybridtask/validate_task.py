@@ -3,10 +3,13 @@
 Loads and types the task, builds the robot and environment, solves the initial inverse
 kinematics, shapes every profile, then checks the environment along the whole desired
 trajectory (every sample) and the robot along it (inverse kinematics at a subset of samples).
+An expression that is NaN or inf somewhere on the trajectory is invalid input: it is blamed
+on the sample of a table profile that leads there, else on the expression itself.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from dataclasses import dataclass, field
@@ -18,17 +21,24 @@ from numpy.typing import NDArray
 from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.constraints import ContactConstraints
 from hybridtask.coupled import coupled_terms, jamming, rank_J_T
-from hybridtask.environment import EnvironmentTerms
-from hybridtask.errors import SingularEnvironmentError
+from hybridtask.environment import (
+    MAX_CHECK_SAMPLES,
+    NON_FINITE_HINT,
+    EnvironmentModel,
+    EnvironmentTerms,
+)
+from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
 from hybridtask.reference import TaskProfiles, reference_trajectory, task_profiles
 from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
-from hybridtask.taskfile.spec import Task
+from hybridtask.taskfile.expressions import expression_names
+from hybridtask.taskfile.spec import ConstraintSpec, Expr, Task
 
 __all__ = ["DAMPING_HINT", "ValidationReport", "damping_sample_ratio", "validate_task"]
 
 Array = NDArray[np.float64]
 ROBOT_PATH_POINTS = 100  # inverse kinematics along the task at about this many samples
+_SPLINE_DECAY = 2.0 - math.sqrt(3.0)  # how fast a cubic spline forgets a sample, per interval
 
 
 @dataclass(frozen=True)
@@ -129,8 +139,93 @@ def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int, t: 
         tracker.update("sigma_min_T", _sigma_min(env.T), t)
 
 
+class _PathCheck:
+    """The desired trajectory's states, checked in batches for a NaN or inf expression."""
+
+    def __init__(self, task: Task, env: EnvironmentModel, rate: float) -> None:
+        self.task, self.env, self.h = task, env, 1.0 / rate
+        self.times: list[float] = []
+        self.s: list[Array] = []
+        self.sdot: list[Array] = []
+        self.last = -self.h  # time of the last state added [s]
+
+    def add(self, t: float, s: Array, sdot: Array) -> None:
+        """One state of the trajectory (checked with the next batch)."""
+        self.times.append(t)
+        self.s.append(s)
+        self.sdot.append(sdot)
+        self.last = t
+        if len(self.times) >= MAX_CHECK_SAMPLES:
+            self.flush()
+
+    def flush(self) -> None:
+        """Check the states added so far; raise for the first NaN or inf expression."""
+        times, s, sdot = self.times, self.s, self.sdot
+        self.times, self.s, self.sdot = [], [], []
+        finding = self.env.first_non_finite(np.array(s), np.array(sdot)) if times else None
+        if finding is not None:
+            i = finding.sample
+            raise self.error(finding.expr, finding.what, finding.value, times[i], s[i], sdot[i])
+
+    def walked_into(self, error: NonFiniteError) -> None:
+        """Blame a NaN/inf met by the walk after the last state added; else let it be."""
+        self.flush()
+        self.add(self.last + self.h, np.asarray(error.s), np.asarray(error.sdot))
+        self.flush()
+
+    def error(self, expr: Expr, what: str, value: float, t: float, s: Array,
+              sdot: Array) -> TaskFileError:
+        """``what`` (of ``expr``) is ``value`` at time t: blame a table sample, else ``expr``."""
+        when = f"at t = {t:.6g} s of the desired path ({self.env.state_text(s, sdot)})"
+        row = self._table_sample(expr, t)
+        if row is None:
+            return TaskFileError(expr.location, f"{what} is {value} {when}: {NON_FINITE_HINT}")
+        location, sample = row
+        return TaskFileError(location, f"{sample} makes {what} ({expr.location.path} at "
+                             f"{expr.location}) {value} {when}: {NON_FINITE_HINT}")
+
+    def _table_sample(self, expr: Expr, t: float) -> tuple[Location, str] | None:
+        """The sample of the table profiles that ``expr`` reads with most weight at ``t``."""
+        section, names = self.task.task, self.env.names
+        best: tuple[float, Location, str] | None = None
+        for name in sorted(expression_names(expr)):
+            base = name.removesuffix("_dot") if name.removesuffix("_dot") in names else name
+            spec = section.motion.get(base) or section.force.get(base)
+            if spec is None or spec.samples is None:
+                continue
+            spline = base in section.motion and len(spec.samples) > 2
+            for i, weight in _sample_weights([row[0] for row in spec.samples], t, spline):
+                t_i, v_i = spec.samples[i]
+                score = weight * abs(v_i)
+                if best is None or score > best[0]:
+                    location = spec.field_locations.get(f"samples[{i}]", spec.location)
+                    best = (score, location, f"this sample (t = {t_i:g}, {base} = {v_i:g})")
+        return None if best is None else best[1:]
+
+
+def _sample_weights(times: list[float], t: float, spline: bool) -> list[tuple[int, float]]:
+    """(row, weight) of each table sample in the profile's value around ``t``.
+
+    Linear interpolation reads the two samples around t; a cubic spline reads all of them,
+    the influence of one dying out by a factor 2 − √3 per interval away from t's interval.
+    """
+    j = min(max(bisect.bisect_right(times, t) - 1, 0), len(times) - 2)
+    if not spline:
+        return [(j, 1.0), (j + 1, 1.0)]
+    return [(i, _SPLINE_DECAY ** max(j - i, i - j - 1, 0)) for i in range(len(times))]
+
+
+def _check_constraints(path: _PathCheck, specs: tuple[ConstraintSpec, ...],
+                       margins: Array, t: float, s: Array, sdot: Array) -> None:
+    """A constraint's margin must be a number: NaN or inf is its expression's fault."""
+    for spec, margin in zip(specs, margins, strict=True):
+        if not math.isfinite(margin):
+            raise path.error(spec.expression, f"the margin of constraint '{spec.name}' "
+                             f"('{spec.expression.text}')", float(margin), t, s, sdot)
+
+
 def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                      q0: Array) -> None:
+                      q0: Array, path: _PathCheck) -> None:
     env_model = system.environment
     k = env_model.k
     constraints = ContactConstraints(system.task.checks.constraints, env_model)
@@ -138,6 +233,7 @@ def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: Ch
     q = q0.copy()
     robot = system.robot
     for i, ref in enumerate(reference_trajectory(profiles, env_model)):
+        path.add(ref.t, ref.s, ref.sdot)
         env = env_model.terms(ref.s, ref.sdot)
         environment_checks(tracker, env, k, ref.t)
         both = [j for j, m in enumerate(profiles.modes) if m == "both"]
@@ -146,8 +242,10 @@ def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: Ch
             tracker.update("mode_mismatch", mismatch, ref.t,
                            f"{env_model.names_D[j]} (λ from (36) {ref.lambda_A[j]:.6g}, "
                            f"profile {ref.lambda_A_profile[j]:.6g})")
-        for name, margin in zip(constraints.names, constraints.margins(
-                ref.s, ref.sdot, ref.lambda_A, ref.lambda_R), strict=True):
+        margins = constraints.margins(ref.s, ref.sdot, ref.lambda_A, ref.lambda_R)
+        _check_constraints(path, system.task.checks.constraints, margins, ref.t, ref.s,
+                           ref.sdot)
+        for name, margin in zip(constraints.names, margins, strict=True):
             tracker.update(name, float(margin), ref.t)
         if i % stride == 0 or i == profiles.samples - 1:
             ik = robot.inverse_kinematics(system.environment_pose(ref.s), q)
@@ -188,15 +286,22 @@ def validate_task(source: str | Path | Task) -> ValidationReport:
     ratio = damping_sample_ratio(rt.B, system, profiles.rate)
     tracker.update("damping_sample_ratio", ratio, 0.0,
                    DAMPING_HINT if ratio > tracker.tolerances["damping_sample_ratio"] else "")
+    path = _PathCheck(task, env_model, profiles.rate)
     try:
         if init.converged:
-            _check_along_task(system, profiles, tracker, init.q)
+            _check_along_task(system, profiles, tracker, init.q, path)
         else:
             for ref in reference_trajectory(profiles, env_model):
+                path.add(ref.t, ref.s, ref.sdot)
                 environment_checks(tracker, env_model.terms(ref.s, ref.sdot), env_model.k, ref.t)
+        path.flush()
         tracker.update("environment_solvable", 1.0, None)
     except SingularEnvironmentError as e:
+        path.flush()
         tracker.update("environment_solvable", 0.0, e.time, e.detail)
+    except NonFiniteError as e:
+        path.walked_into(e)
+        raise
     return ValidationReport(
         task=task.name, path=str(task.path), n=system.robot.n, k=env_model.k, d=env_model.d,
         e=env_model.e, h=rank_J_T(rt, et), coordinates=env_model.names,
