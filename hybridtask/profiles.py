@@ -179,7 +179,15 @@ def shape_profile(spec: ProfileSpec, parameters: Mapping[str, float], *, smooth:
     if initial is not None and abs(v_arr[0] - initial) > 1e-9 * max(1.0, abs(initial)):
         raise TaskFileError(spec.location, f"the first sample of '{spec.name}' is {v_arr[0]:g} "
                             f"but the coordinate's initial value is {initial:g}")
-    return Profile(spec.name, float(t_arr[-1]), _Table(t_arr, v_arr, smooth))
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # reported below, not warned
+            sampler = _Table(t_arr, v_arr, smooth)
+    except ValueError as e:  # scipy's CubicSpline: its rates overflow
+        where = spec.field_locations.get("csv") or spec.field_locations.get("samples")
+        raise TaskFileError(where or spec.location, f"the cubic spline through the samples of "
+                            f"'{spec.name}' overflows (its rates are not finite): the values "
+                            "are too large or too close in time for a motion profile") from e
+    return Profile(spec.name, float(t_arr[-1]), sampler)
 
 
 def _table(spec: ProfileSpec) -> NDArray[np.float64]:

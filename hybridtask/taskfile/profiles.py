@@ -83,17 +83,23 @@ def _times(
 
 
 def _check_table(rows: tuple[tuple[float, float], ...], where: list[Location]) -> None:
-    """t strictly increasing from 0."""
+    """t strictly increasing from 0; a finite rate between consecutive samples."""
     if not rows:
         raise TaskFileError(where[0] if where else None, "the table has no samples")
     if rows[0][0] != 0.0:
         raise TaskFileError(where[0], f"the first sample must be at t = 0, got t = {rows[0][0]}")
     for i in range(1, len(rows)):
-        if not rows[i][0] > rows[i - 1][0]:
+        (t0, v0), (t1, v1) = rows[i - 1], rows[i]
+        if not t1 > t0:
             raise TaskFileError(
                 where[i],
-                f"sample times must be strictly increasing: "
-                f"t = {rows[i][0]} is not after t = {rows[i - 1][0]}",
+                f"sample times must be strictly increasing: t = {t1} is not after t = {t0}",
+            )
+        if not math.isfinite((v1 - v0) / (t1 - t0)):
+            raise TaskFileError(
+                where[i],
+                f"the profile goes from {v0:g} at t = {t0:g} to {v1:g} at t = {t1:g}: its rate "
+                "overflows (a profile's rate must be finite, within ±1.8e308 per second)",
             )
 
 
