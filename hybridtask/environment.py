@@ -413,19 +413,19 @@ class EnvironmentModel:
             np.concatenate((np.ravel(s), np.ravel(sdot))), strict=True))
 
     def non_finite_error(self, finding: NonFinite, s: ArrayLike, sdot: ArrayLike,
-                         when: str) -> NonFiniteError:
+                         when: str | None = None) -> NonFiniteError:
         """The error of ``finding`` at (s, ṡ), blamed on its expression; ``when``: 'at ...'."""
+        state = self.state_text(s, sdot)
+        where = f"at {state}" if when is None else f"{when} ({state})"
         return NonFiniteError(
-            finding.expr.location,
-            f"{finding.what} is {finding.value} {when} ({self.state_text(s, sdot)}): "
-            f"{NON_FINITE_HINT}",
+            finding.expr.location, f"{finding.what} is {finding.value} {where}: {NON_FINITE_HINT}",
             tuple(float(x) for x in np.ravel(s)), tuple(float(x) for x in np.ravel(sdot)))
 
     def _raise_not_finite(self, flat: NDArray[np.float64], s: ArrayLike, sdot: ArrayLike) -> None:
         """Name the expression that is NaN/inf (else the quantity), where it is, and the state."""
         finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))
         if finding is not None:
-            raise self.non_finite_error(finding, s, sdot, "at")
+            raise self.non_finite_error(finding, s, sdot)
         spec = self.spec
         lag = spec.lagrangian.location if spec.lagrangian else spec.location
         sources = [("T(s) = ∂v/∂ṡ", spec.pose.location), ("Ṫṡ", spec.pose.location),
