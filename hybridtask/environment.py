@@ -38,8 +38,9 @@ __all__ = [
     "elementary_rotation",
 ]
 
-#: states per batched evaluation of :meth:`EnvironmentModel.first_non_finite`: its result
-#: is 3 counts per expression and state, so a chunk stays below a few MB for any task
+#: states per batched evaluation of :meth:`EnvironmentModel.first_non_finite`: enough to
+#: make the per-call cost (~µs) negligible, while its buffers (2e + 1 floats a state) stay
+#: under 0.5 MB and validate holds no more states than this before checking them
 MAX_CHECK_SAMPLES = 4096
 #: why a NaN or inf of an expression is refused (the end of each such message)
 NON_FINITE_HINT = ("every expression of the environment, and each derivative of it that the "
@@ -176,7 +177,7 @@ class EnvironmentModel:
         self._parsed: dict[Expr, ca.SX] = {}
         self._fields = self._build_fields()
         self._build_finite_check()
-        initial = self.first_non_finite(self.s0[None, :], self.sdot0[None, :])
+        initial = self.first_non_finite(self.s0, self.sdot0)
         if initial is not None:
             raise self.non_finite_error(initial, self.s0, self.sdot0, "at the initial state")
         self._build_kinematics()
@@ -377,12 +378,12 @@ class EnvironmentModel:
     def first_non_finite(self, s: ArrayLike, sdot: ArrayLike) -> NonFinite | None:
         """The first expression (or derivative) that is NaN/inf over states ``s``, ``sdot``.
 
-        ``s`` and ``sdot`` are (N, e): one state a row. The states are taken in order, and at
-        each the expressions in the order of the file; evaluated in batches of
-        :data:`MAX_CHECK_SAMPLES` states.
+        ``s`` and ``sdot`` are (N, e), one state a row (or one state of e values). The states
+        are taken in order, and at each the expressions in the order of the file; evaluated
+        in batches of :data:`MAX_CHECK_SAMPLES` states.
         """
-        states = np.column_stack((np.asarray(s, dtype=float).reshape(-1, self.e),
-                                  np.asarray(sdot, dtype=float).reshape(-1, self.e)))
+        states = np.column_stack((np.atleast_2d(np.asarray(s, dtype=float)),
+                                  np.atleast_2d(np.asarray(sdot, dtype=float))))
         total = self._expected.sum()
         for start in range(0, len(states), MAX_CHECK_SAMPLES):
             chunk = states[start:start + MAX_CHECK_SAMPLES]
@@ -423,7 +424,7 @@ class EnvironmentModel:
 
     def _raise_not_finite(self, flat: NDArray[np.float64], s: ArrayLike, sdot: ArrayLike) -> None:
         """Name the expression that is NaN/inf (else the quantity), where it is, and the state."""
-        finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))
+        finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))  # one state
         if finding is not None:
             raise self.non_finite_error(finding, s, sdot)
         spec = self.spec

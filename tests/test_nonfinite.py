@@ -241,3 +241,17 @@ def test_library_raises_task_file_errors(tmp_path: Path) -> None:
         load_task(path)
     assert info.value.location is not None
     assert (info.value.location.line, info.value.location.column) == _where(path, "ｓｉｎ")
+
+
+def test_a_task_without_coordinates_is_still_checked(tmp_path: Path) -> None:
+    text = BASE.read_text(encoding="utf-8")
+    start = text.index("environment:")
+    fixed = "environment:\n  pose:\n    position: [\"0\", \"y_A\", \"z_A\"]\n"
+    shutil.copytree(ROOT / "tasks" / "robots", tmp_path / "robots")
+    path = tmp_path / "fixed.yaml"
+    path.write_text(text[:start] + fixed + "task:\n  rate: 100\n  duration: 0.1\n")
+    result = cli_invoke("validate", path)
+    assert result.exit_code == 0, cli_output(result)
+    task = load_task(path)
+    env = EnvironmentModel(task.environment, task.parameters)
+    assert env.e == 0 and env.first_non_finite(np.zeros((5, 0)), np.zeros((5, 0))) is None
