@@ -447,8 +447,18 @@ class EnvironmentModel:
             tuple(float(x) for x in np.ravel(s)), tuple(float(x) for x in np.ravel(sdot)))
 
     def energy(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentEnergy:
-        """K_E, P_E [J] and the power dissipated by R_E and extra forces [W] (10b)."""
-        k, p, w = self._energy_eval(s, sdot)
+        """K_E, P_E [J] and the power dissipated by R_E and extra forces [W] (10b).
+
+        Raises:
+            NonFiniteError: one is NaN or inf at a finite state (blamed on its expression).
+        """
+        values = self._energy_eval(s, sdot)
+        if not np.all(np.isfinite(values)) and np.all(np.isfinite(np.concatenate(
+                (np.ravel(s), np.ravel(sdot))))):
+            finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))  # one state
+            if finding is not None:
+                raise self.non_finite_error(finding, s, sdot)
+        k, p, w = values
         return EnvironmentEnergy(float(k), float(p), float(w))
 
     def symbolic_terms(self) -> SymbolicTerms:

@@ -163,6 +163,18 @@ def test_non_finite_along_the_path_names_the_expression_and_the_time(
     assert 0 < float(match[1]) < 4
 
 
+@pytest.mark.parametrize("command", ["compile", "simulate"])
+def test_an_energy_that_is_not_finite_stops_compile_and_simulate(
+    tmp_path: Path, command: str
+) -> None:
+    # NaN beyond s_D = 1, though its gradient (in n_E) stays finite: only the energy shows it
+    path = _task(tmp_path, POTENTIAL, 'potential: "g*l_c*m_c*sin(s_D) + log(1 - s_D)"')
+    out = tmp_path / ("out.mcap" if command == "compile" else "out")
+    text = _refused(command, path, "-o", out)
+    _at(text, path, *_where(path, "g*l_c*m_c*sin(s_D) + log"))
+    assert "environment.lagrangian.potential" in text and "is nan at s_K = " in text
+
+
 def test_a_constraint_that_is_not_finite_is_refused(tmp_path: Path) -> None:
     path = _task(tmp_path, "  torque_limits: true",
                  "  torque_limits: true\n  constraints:\n"
