@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.buffered import BufferedFunction
 from hybridtask.environment import EnvironmentModel
 from hybridtask.taskfile.expressions import parse_expression
 from hybridtask.taskfile.spec import ConstraintSpec
@@ -32,14 +33,14 @@ class ContactConstraints:
             symbols[name] = lam_R[i]
         margins = [parse_expression(c.expression, symbols, allow_comparison=True)
                    for c in constraints]
-        self._fn = ca.Function("contact_constraints",
-                               [env.s_symbol, env.sdot_symbol, lam_A, lam_R],
-                               [ca.vertcat(*margins) if margins else ca.SX(0, 1)])
+        fn = ca.Function("contact_constraints",
+                         [ca.vertcat(env.s_symbol, env.sdot_symbol, lam_A, lam_R)],
+                         [ca.densify(ca.vertcat(*margins)) if margins else ca.SX(0, 1)])
+        self._eval = BufferedFunction(fn)
 
     def margins(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
                 lambda_R: ArrayLike) -> NDArray[np.float64]:
         """The margin of each constraint (≥ 0: satisfied), in the order of the task file."""
         if not self.names:
             return np.zeros(0)
-        args = [np.asarray(x, dtype=np.float64) for x in (s, sdot, lambda_A, lambda_R)]
-        return np.asarray(self._fn(*args).full()).ravel()
+        return self._eval(s, sdot, lambda_A, lambda_R)

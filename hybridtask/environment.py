@@ -301,6 +301,12 @@ class EnvironmentModel:
             P0 = np.array(
                 ca.Function("P", [self._s, self._sd], [projector])(self.s0, self.sdot0)
             )
+            if not np.all(np.isfinite(P0)):
+                raise TaskFileError(spec.location, "the reaction directions Y_R cannot be "
+                                    "computed at the initial state: T(s0) does not have full "
+                                    "column rank (a coordinate does not move the contact pose, "
+                                    "or two move it alike); fix environment.pose, or give "
+                                    "environment.reaction explicitly")
             from scipy.linalg import qr  # only here: a computed Y_R needs a pivoted QR
 
             _, _, piv = qr(P0, pivoting=True)
@@ -355,6 +361,13 @@ class EnvironmentModel:
         dK_dsd = ca.gradient(K, sdD)
         c_E = ca.mtimes(ca.jacobian(dK_dsd, sD), sdD) - ca.gradient(K, sD)
         dR = ca.gradient(R, sdD)
+        B0 = np.array(ca.Function("B_E", [self._s], [B])(self.s0))
+        smallest = float(np.linalg.eigvalsh(0.5 * (B0 + B0.T)).min())
+        if not smallest > 0:
+            raise TaskFileError(lag.kinetic.location, "the environment's inertia B_E = "
+                                "∂²K/∂ṡ_D² is not positive definite at the initial state "
+                                f"(smallest eigenvalue {smallest:.3g}): every dynamic "
+                                "coordinate needs a mass or an inertia in the kinetic energy")
         self._B_E = B
         self._n_E = c_E + ca.gradient(P, sD) + dR - extra
         self._K_E, self._P_E = K, P

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.constraints import ContactConstraints
-from hybridtask.coupled import coupled_terms, jamming, rank_J_T
+from hybridtask.coupled import Jamming, coupled_terms, jamming, rank_J_T
 from hybridtask.environment import (
     MAX_CHECK_SAMPLES,
     NON_FINITE_HINT,
@@ -120,6 +120,12 @@ def _sigma_min(A: Array) -> float:
     return float(np.linalg.svd(A, compute_uv=False).min()) if A.size else math.inf
 
 
+def _unit(A: Array) -> Array:
+    """A scaled to unit Frobenius norm (a zero matrix stays zero: its σ_min is 0)."""
+    norm = float(np.linalg.norm(A))
+    return A / norm if norm > 0 else A
+
+
 def _rel(A: Array, *factors: Array) -> float:
     scale = math.prod(max(float(np.linalg.norm(f)), 1e-300) for f in factors)
     return float(np.linalg.norm(A)) / scale if A.size else 0.0
@@ -138,8 +144,7 @@ def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int, t: 
         eig = float(np.linalg.eigvalsh(0.5 * (env.B_E + env.B_E.T)).min())
         tracker.update("BE_min_eigenvalue", eig, t)
         if env.Y_R.size:
-            Y = np.column_stack((env.Y_A / np.linalg.norm(env.Y_A),
-                                 env.Y_R / np.linalg.norm(env.Y_R)))
+            Y = np.column_stack((_unit(env.Y_A), _unit(env.Y_R)))
             tracker.update("sigma_min_Y", _sigma_min(Y), t)
     if env.T.size:
         tracker.update("sigma_min_T", _sigma_min(env.T), t)
@@ -263,8 +268,10 @@ def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: Ch
                            f"joint {robot.joint_names[worst]}")
             rt = robot.terms(q, np.zeros(robot.n))
             tracker.update("sigma_min_J", _sigma_min(rt.J), ref.t)
-            c = coupled_terms(rt, env, k)
-            jam = jamming(rt, env, c)
+            try:
+                jam = jamming(rt, env, coupled_terms(rt, env, k))
+            except np.linalg.LinAlgError:  # B or B_E singular here: Q is not defined
+                jam = Jamming(0.0, math.inf)
             if env.Y_R.size:
                 tracker.update("sigma_min_JtYR", jam.sigma_min_JtYR, ref.t)
             tracker.update("cond_Q", jam.cond_Q, ref.t)
