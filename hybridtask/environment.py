@@ -361,13 +361,15 @@ class EnvironmentModel:
         dK_dsd = ca.gradient(K, sdD)
         c_E = ca.mtimes(ca.jacobian(dK_dsd, sD), sdD) - ca.gradient(K, sD)
         dR = ca.gradient(R, sdD)
+        # A singular B_E leaves (14b) without a solution: refused here. An indefinite one is
+        # a model that exists but is not physical: the check BE_min_eigenvalue reports it.
         B0 = np.array(ca.Function("B_E", [self._s], [B])(self.s0))
-        smallest = float(np.linalg.eigvalsh(0.5 * (B0 + B0.T)).min())
-        if not smallest > 0:
+        eig = np.abs(np.linalg.eigvalsh(0.5 * (B0 + B0.T)))
+        if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
             raise TaskFileError(lag.kinetic.location, "the environment's inertia B_E = "
-                                "∂²K/∂ṡ_D² is not positive definite at the initial state "
-                                f"(smallest eigenvalue {smallest:.3g}): every dynamic "
-                                "coordinate needs a mass or an inertia in the kinetic energy")
+                                "∂²K/∂ṡ_D² is singular at the initial state (eigenvalues "
+                                f"{np.round(eig, 6).tolist()}): every dynamic coordinate needs a "
+                                "mass or an inertia in the kinetic energy")
         self._B_E = B
         self._n_E = c_E + ca.gradient(P, sD) + dR - extra
         self._K_E, self._P_E = K, P

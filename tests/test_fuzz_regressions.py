@@ -31,9 +31,9 @@ def _variant(tmp_path: Path, name: str, old: str, new: str) -> Path:
     ("drawer_friction.yaml", 'position: ["x_0 - s_D", "y_0", "z_0"]',
      'position: ["x_0", "y_0", "z_0"]', 1, ("sigma_min_T", "FAIL")),
     ("mass_on_rail.yaml", "  m: 2.0 ", "  m: 0.0 ", 2,
-     ("environment.lagrangian.kinetic", "B_E", "not positive definite")),
+     ("environment.lagrangian.kinetic", "B_E", "is singular")),
     ("mass_on_rail.yaml", 'kinetic: "0.5*m*s_D_dot^2"', 'kinetic: "0"', 2,
-     ("environment.lagrangian.kinetic", "not positive definite")),
+     ("environment.lagrangian.kinetic", "is singular")),
 ], ids=["zero_active_column", "pose_ignores_s_D", "massless", "no_kinetic_energy"])
 def test_singular_environments(name: str, old: str, new: str, code: int,
                                words: tuple[str, ...], tmp_path: Path) -> None:
