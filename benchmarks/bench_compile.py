@@ -42,9 +42,9 @@ from typing import Any
 import numpy as np
 
 from hybridtask import __version__
-from hybridtask.compiler import compile_task
+from hybridtask.commands.compile import compile_task
 from hybridtask.log import log_arrays, read_log
-from hybridtask.system import build_system
+from hybridtask.model.system import build_system
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -54,9 +54,9 @@ TASKS = ROOT / "tasks"
 _MEMORY_PROBE = textwrap.dedent("""
     import dataclasses, json, resource, sys, tempfile, time, tracemalloc
     from pathlib import Path
-    from hybridtask.compiler import compile_task
-    from hybridtask.environment import EnvironmentModel
-    from hybridtask.reference import task_profiles
+    from hybridtask.commands.compile import compile_task
+    from hybridtask.model.environment import EnvironmentModel
+    from hybridtask.run.reference import task_profiles
     from hybridtask.taskfile import load_task
 
     def status(key):  # VmRSS / VmHWM [KiB] (Linux), else maxrss

@@ -44,12 +44,12 @@ import pinocchio as pin
 import yaml
 
 from hybridtask import __version__
-from hybridtask.compiler import compile_task
-from hybridtask.integration import State, kernel_evaluator
-from hybridtask.kernels import CoupledKernels
-from hybridtask.reference import task_profiles
-from hybridtask.simulator import SimulationOptions, simulate_task
-from hybridtask.system import build_system
+from hybridtask.commands.compile import compile_task
+from hybridtask.commands.simulate import SimulationOptions, simulate_task
+from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.system import build_system
+from hybridtask.run.integration import State, kernel_evaluator
+from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from hybridtask.simulator import SimulationOptions, simulate_task
+from hybridtask.commands.simulate import SimulationOptions, simulate_task
 
 HERE = Path(__file__).resolve().parent
 TASK = HERE.parent / "tasks" / "crank_free_knob.yaml"

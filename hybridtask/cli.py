@@ -22,12 +22,12 @@ from rich.markup import escape
 from rich.table import Table
 
 from hybridtask import __version__
-from hybridtask.compiler import CompileResult, compile_task
+from hybridtask.commands.compile import CompileResult, compile_task
+from hybridtask.commands.validate import ValidationReport, validate_task
 from hybridtask.errors import HybridTaskError, TaskFileError
 from hybridtask.log import summarize_log
-from hybridtask.reference import MAX_STEPS
+from hybridtask.run.reference import MAX_STEPS
 from hybridtask.taskfile import load_task
-from hybridtask.validate_task import ValidationReport, validate_task
 
 __all__ = ["app", "main"]
 
@@ -349,8 +349,8 @@ def simulate(
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
-    from hybridtask.report import plan_report, summary_of, write_report
-    from hybridtask.simulator import SimulationOptions, simulate_task
+    from hybridtask.commands.report import plan_report, summary_of, write_report
+    from hybridtask.commands.simulate import SimulationOptions, simulate_task
 
     options = SimulationOptions(
         controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),

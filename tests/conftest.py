@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 

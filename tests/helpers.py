@@ -8,7 +8,7 @@ import numpy as np
 from typer.testing import CliRunner, Result
 
 from hybridtask.cli import app
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.taskfile.spec import Task
 
 

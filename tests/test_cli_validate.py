@@ -1,7 +1,7 @@
 """``hybridtask validate`` through the CLI: the built-in tasks, --json, --version, jamming.
 
 Runs typer's CliRunner on ``hybridtask.cli.app`` and compares what the CLI prints with the
-:class:`~hybridtask.validate_task.ValidationReport` of the library call it wraps.
+:class:`~hybridtask.commands.validate.ValidationReport` of the library call it wraps.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from helpers import cli_output as _output
 from typer.testing import Result
 
 from hybridtask import __version__
-from hybridtask.robot import RobotModel
+from hybridtask.commands.validate import ValidationReport, validate_task
+from hybridtask.model.robot import RobotModel
 from hybridtask.taskfile.spec import Transform
-from hybridtask.validate_task import ValidationReport, validate_task
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = sorted((ROOT / "tasks").glob("*.yaml"))

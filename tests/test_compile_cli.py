@@ -29,12 +29,12 @@ import pytest
 from mcap.reader import make_reader
 from typer.testing import CliRunner
 
-import hybridtask.compiler as compiler
+import hybridtask.commands.compile as compiler
 from hybridtask.cli import app
-from hybridtask.environment import EnvironmentModel
 from hybridtask.log import SUMMARY_METADATA, log_arrays, read_log
-from hybridtask.reference import task_profiles
-from hybridtask.robot import RobotModel
+from hybridtask.model.environment import EnvironmentModel
+from hybridtask.model.robot import RobotModel
+from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -7,7 +7,7 @@ and the full-coordinate KKT oracle of ``tests/oracle.py`` on the logged MCAP sam
 
 Each built-in task is compiled once per module by :func:`compile_task` (the library entry
 point behind ``hybridtask compile``); the samples it streams are recorded on the way
-(:func:`_compile` wraps ``hybridtask.compiler.compile_samples`` for the duration of the
+(:func:`_compile` wraps ``hybridtask.commands.compile.compile_samples`` for the duration of the
 call), so a task is compiled once for its checks, its energy balance, its samples and, for
 the three tasks whose log is read, its MCAP file.
 """
@@ -26,13 +26,13 @@ import pinocchio as pin
 import pytest
 from numpy.typing import NDArray
 
-import hybridtask.compiler as compiler_module
-from hybridtask.compiler import CompiledSample, CompileResult, compile_samples, compile_task
-from hybridtask.environment import EnvironmentModel
+import hybridtask.commands.compile as compiler_module
+from hybridtask.commands.compile import CompiledSample, CompileResult, compile_samples, compile_task
 from hybridtask.log import log_arrays, read_log
-from hybridtask.reference import TaskProfiles, task_profiles
-from hybridtask.robot import RobotModel
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.model.environment import EnvironmentModel
+from hybridtask.model.robot import RobotModel
+from hybridtask.model.system import ContactSystem, build_system
+from hybridtask.run.reference import TaskProfiles, task_profiles
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Expr, ProfileSpec, Task
 
@@ -126,7 +126,7 @@ def _compile(task: Task, output: Path | None = None, objective: str | None = Non
         result = compile_task(task, output, objective=objective)
     assert recorded and len(recorded) == result.samples, (
         f"recorded {len(recorded)} of {result.samples} samples: compile_task no longer "
-        "streams through hybridtask.compiler.compile_samples; update _compile")
+        "streams through hybridtask.commands.compile.compile_samples; update _compile")
     return Run(task=task, result=result, system=seen["system"], profiles=seen["profiles"],
                log=output, **_stack(recorded))
 

@@ -7,8 +7,8 @@ import pytest
 from conftest import load_builtin
 from helpers import consistent_state, with_environment, with_parameters
 
-from hybridtask.coupled import coupled_terms, forward_dynamics, jamming, motion_form
-from hybridtask.system import build_system
+from hybridtask.model.coupled import coupled_terms, forward_dynamics, jamming, motion_form
+from hybridtask.model.system import build_system
 
 
 @pytest.mark.parametrize("name", ["crank_free_knob", "crank_fixed_knob", "mass_on_rail",

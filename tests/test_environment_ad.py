@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from conftest import load_builtin
 
-from hybridtask.environment import EnvironmentModel
+from hybridtask.model.environment import EnvironmentModel
 
 H = 1e-6
 TASKS = ["crank_free_knob", "crank_fixed_knob", "mass_on_rail", "door_closer",

@@ -18,8 +18,8 @@ import pytest
 from helpers import cli_invoke, cli_output
 
 from hybridtask.errors import TaskFileError
-from hybridtask.reference import MAX_STEPS
-from hybridtask.robot import MAX_URDF_BYTES
+from hybridtask.model.robot import MAX_URDF_BYTES
+from hybridtask.run.reference import MAX_STEPS
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.loader import MAX_FILE_BYTES
 from hybridtask.taskfile.profiles import MAX_CSV_BYTES

@@ -11,8 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import linprog
 
+from hybridtask.control.torque_qp import Formulation, TorqueQP, TorqueSolution
 from hybridtask.errors import NumericalError
-from hybridtask.inverse_dynamics import Formulation, TorqueQP, TorqueSolution
 
 WIDE = 1e6  # [N·m], limits that never bind
 

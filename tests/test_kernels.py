@@ -8,12 +8,12 @@ import pytest
 from conftest import load_builtin
 from helpers import consistent_state
 
-from hybridtask.coupled import forward_dynamics
-from hybridtask.hybrid_control import Gains, HybridInverseDynamics
-from hybridtask.integration import State, kernel_evaluator, numpy_evaluator, zoh_step
-from hybridtask.kernels import CoupledKernels
-from hybridtask.reference import ReferenceSample, task_profiles
-from hybridtask.system import build_system
+from hybridtask.control.hybrid_law import Gains, HybridInverseDynamics
+from hybridtask.model.coupled import forward_dynamics
+from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.system import build_system
+from hybridtask.run.integration import State, kernel_evaluator, numpy_evaluator, zoh_step
+from hybridtask.run.reference import ReferenceSample, task_profiles
 
 TASKS = ["crank_free_knob", "crank_fixed_knob", "mass_on_rail", "drawer_friction",
          "impedance_body", "table_slide", "door_closer"]

@@ -22,12 +22,12 @@ from mcap.opcode import Opcode
 from mcap.records import Chunk, DataEnd, Footer, Header
 from mcap.writer import Writer
 
+from hybridtask.commands.simulate import _compiled_torques
 from hybridtask.errors import TaskFileError
 from hybridtask.log import log_arrays
 from hybridtask.log.reader import MAX_CHUNK_BYTES, MAX_RECORD_BYTES
-from hybridtask.reference import task_profiles
-from hybridtask.simulator import _compiled_torques
-from hybridtask.system import build_system
+from hybridtask.model.system import build_system
+from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 from helpers import cli_invoke, cli_output
 
-from hybridtask.environment import EnvironmentModel
 from hybridtask.errors import NonFiniteError, TaskFileError
+from hybridtask.model.environment import EnvironmentModel
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parents[1]

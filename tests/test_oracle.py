@@ -15,8 +15,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hybridtask.coupled import forward_dynamics
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.model.coupled import forward_dynamics
+from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 
 try:

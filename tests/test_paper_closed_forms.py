@@ -7,7 +7,7 @@ import pytest
 from conftest import load_builtin
 from helpers import with_environment, with_parameters
 
-from hybridtask.environment import EnvironmentModel
+from hybridtask.model.environment import EnvironmentModel
 
 TOL = 1e-12
 N_SAMPLES = 25

@@ -362,7 +362,7 @@ def test_schema_messages(tmp_path: Path) -> None:
 
 def test_every_check_is_documented() -> None:
     """docs/task-format.md lists every check of the catalogue (names users put in tolerances)."""
-    from hybridtask.checks import CATALOGUE
+    from hybridtask.run.checks import CATALOGUE
 
     text = (Path(__file__).resolve().parents[1] / "docs" / "task-format.md").read_text()
     missing = [n for n in CATALOGUE if n != "constraint" and f"`{n}`" not in text]

@@ -1,4 +1,4 @@
-"""Tests of hybridtask.robot: URDF models, J, J̇q̇, B, n, IK, base placement, errors."""
+"""Tests of hybridtask.model.robot: URDF models, J, J̇q̇, B, n, IK, base placement, errors."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
-from hybridtask.robot import CONTACT_FRAME, IKResult, RobotModel, RobotTerms, transform_to_se3
+from hybridtask.model.robot import CONTACT_FRAME, IKResult, RobotModel, RobotTerms, transform_to_se3
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
 ROBOTS = Path(__file__).resolve().parents[1] / "tasks" / "robots"

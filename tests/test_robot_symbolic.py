@@ -1,4 +1,4 @@
-"""Tests of hybridtask.robot_symbolic: the robot's terms as CasADi SX vs Pinocchio."""
+"""Tests of hybridtask.model.robot_terms: the robot's terms as CasADi SX vs Pinocchio."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hybridtask.robot import RobotModel
-from hybridtask.robot_symbolic import (
+from hybridtask.model.robot import RobotModel
+from hybridtask.model.robot_terms import (
     SymbolicRobotTerms,
     compiled_function,
     symbolic_robot_function,

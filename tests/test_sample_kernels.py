@@ -7,10 +7,10 @@ import pytest
 from conftest import load_builtin
 from helpers import consistent_state
 
-from hybridtask.integration import State, kernel_evaluator, project, zoh_step
-from hybridtask.reference import task_profiles
-from hybridtask.sample_kernels import SampleKernels
-from hybridtask.system import build_system
+from hybridtask.model.system import build_system
+from hybridtask.run.integration import State, kernel_evaluator, project, zoh_step
+from hybridtask.run.reference import task_profiles
+from hybridtask.run.step_kernels import SampleKernels
 
 TASKS = ["crank_free_knob", "crank_free_knob_arm7", "mass_on_rail", "drawer_friction",
          "impedance_body", "table_slide"]

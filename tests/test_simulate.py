@@ -40,15 +40,20 @@ import yaml
 from typer.testing import CliRunner
 
 from hybridtask.cli import app
-from hybridtask.compiler import compile_samples, compile_task
+from hybridtask.commands.compile import compile_samples, compile_task
+from hybridtask.commands.report import PLOT_SIZE, PLOTS, plan_report, summary_of, write_report
+from hybridtask.commands.simulate import (
+    SimulationOptions,
+    SimulationResult,
+    perturbed_task,
+    simulate_task,
+)
 from hybridtask.errors import TaskFileError
-from hybridtask.integration import State, kernel_evaluator
-from hybridtask.kernels import CoupledKernels
 from hybridtask.log import log_arrays, read_log
-from hybridtask.reference import task_profiles
-from hybridtask.report import PLOT_SIZE, PLOTS, plan_report, summary_of, write_report
-from hybridtask.simulator import SimulationOptions, SimulationResult, perturbed_task, simulate_task
-from hybridtask.system import build_system
+from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.system import build_system
+from hybridtask.run.integration import State, kernel_evaluator
+from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
@@ -296,7 +301,8 @@ def samples_from_mcap(path: Path, log: Path, scale: dict[str, float]) -> PlantSa
 
 def samples_by_kernels(path: Path, task: Task, r: SimulationResult,
                        scale: dict[str, float]) -> PlantSamples:
-    """Recomputed at the simulation's samples by hybridtask.kernels on the plant system."""
+    """Recomputed at the simulation's samples by hybridtask.model.coupled_kernels on the plant
+    system."""
     plant = build_system(perturbed_task(task, {}, scale))
     profiles = task_profiles(task, plant.environment)
     evaluate = kernel_evaluator(plant, CoupledKernels(plant.environment, plant.robot.n,

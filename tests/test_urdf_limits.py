@@ -11,7 +11,7 @@ import pytest
 from helpers import cli_invoke, cli_output
 
 from hybridtask.errors import RobotModelError
-from hybridtask.robot import MAX_PLACEMENT_M, MAX_URDF_JOINTS, RobotModel
+from hybridtask.model.robot import MAX_PLACEMENT_M, MAX_URDF_JOINTS, RobotModel
 
 ROOT = Path(__file__).resolve().parents[1]
 ARM6 = ROOT / "tasks" / "robots" / "arm6.urdf"
@@ -152,7 +152,7 @@ def test_joint_cap_is_checked_before_pinocchio(tmp_path: Path) -> None:
     # the test session.
     urdf = tmp_path / "chain.urdf"
     urdf.write_text(_chain(5_000))
-    code = ("from hybridtask.robot import RobotModel\nfrom hybridtask.errors import "
+    code = ("from hybridtask.model.robot import RobotModel\nfrom hybridtask.errors import "
             f"RobotModelError\ntry:\n    RobotModel.from_urdf({str(urdf)!r}, 'l1')\nexcept "
             "RobotModelError as e:\n    print(e)\n    raise SystemExit(2)\n")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

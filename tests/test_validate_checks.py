@@ -6,7 +6,7 @@ import dataclasses
 
 from conftest import load_builtin
 
-from hybridtask.validate_task import validate_task
+from hybridtask.commands.validate import validate_task
 
 
 def _check(report, name):

@@ -1,6 +1,6 @@
 """The typed task: what a task file says, after parsing and schema validation (SPEC §13).
 
-Expressions stay text here (with their location); :mod:`hybridtask.environment` and
+Expressions stay text here (with their location); :mod:`hybridtask.model.environment` and
 :mod:`hybridtask.task` compile them to CasADi once the symbols are known.
 """
 

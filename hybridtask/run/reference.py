@@ -19,9 +19,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.environment import EnvironmentModel, EnvironmentTerms
 from hybridtask.errors import Location, SingularEnvironmentError, TaskFileError
-from hybridtask.profiles import Profile, constant_profile, shape_profile
+from hybridtask.model.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.run.profiles import Profile, constant_profile, shape_profile
 from hybridtask.taskfile.spec import Task
 
 __all__ = [

@@ -1,8 +1,8 @@
 """One compiled function per stage of a sample: the hybrid law, and a whole integration step.
 
-:mod:`hybridtask.kernels` takes the robot's terms from Pinocchio (called from Python) and
-costs several Python round trips per sample. Here the robot's terms are CasADi expressions
-too (:mod:`hybridtask.robot_symbolic`), so
+:mod:`hybridtask.model.coupled_kernels` takes the robot's terms from Pinocchio (called from
+Python) and costs several Python round trips per sample. Here the robot's terms are CasADi
+expressions too (:mod:`hybridtask.model.robot_terms`), so
 
 - :meth:`SampleKernels.control` is the hybrid law (33)/(39) at a state: robot terms,
   environment terms, m, Q, the mix of (14b), the right side and the closed-form torques;
@@ -11,7 +11,8 @@ too (:mod:`hybridtask.robot_symbolic`), so
   J q̇ = T ṡ), ending at the next sample's state;
 
 each a single call into CasADi (compiled to C when gcc is there). Tests assert they equal
-the step-by-step path (Pinocchio + :mod:`hybridtask.kernels` + :mod:`hybridtask.integration`).
+the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` +
+:mod:`hybridtask.run.integration`).
 """
 
 from __future__ import annotations
@@ -24,12 +25,12 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.buffered import BufferedFunction
-from hybridtask.coupled import ForwardDynamics
-from hybridtask.integration import State, Work
-from hybridtask.kernels import ControlKernelOutput, CoupledKernels
-from hybridtask.robot_symbolic import compiled_function, symbolic_robot_function
-from hybridtask.system import ContactSystem
+from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.coupled import ForwardDynamics
+from hybridtask.model.coupled_kernels import ControlKernelOutput, CoupledKernels
+from hybridtask.model.robot_terms import compiled_function, symbolic_robot_function
+from hybridtask.model.system import ContactSystem
+from hybridtask.run.integration import State, Work
 
 __all__ = ["SampleKernels", "StepOutput"]
 

@@ -17,9 +17,9 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from hybridtask.coupled import ForwardDynamics, forward_dynamics
-from hybridtask.kernels import CoupledKernels
-from hybridtask.system import ContactSystem
+from hybridtask.model.coupled import ForwardDynamics, forward_dynamics
+from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.system import ContactSystem
 
 __all__ = [
     "METHODS",
@@ -69,7 +69,7 @@ Evaluator = Callable[[State, Array], tuple[ForwardDynamics, Power]]
 
 
 def numpy_evaluator(system: ContactSystem) -> Evaluator:
-    """Forward dynamics by :mod:`hybridtask.coupled` (the reference implementation)."""
+    """Forward dynamics by :mod:`hybridtask.model.coupled` (the reference implementation)."""
     def evaluate(x: State, u: Array) -> tuple[ForwardDynamics, Power]:
         st = system.terms(*x)
         fd = forward_dynamics(st.robot, st.env, system.k, u, st.coupled)

@@ -12,10 +12,10 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.coupled import CoupledTerms, coupled_terms
-from hybridtask.environment import EnvironmentModel, EnvironmentTerms
 from hybridtask.errors import RobotModelError, TaskFileError
-from hybridtask.robot import RobotModel, RobotTerms
+from hybridtask.model.coupled import CoupledTerms, coupled_terms
+from hybridtask.model.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.model.robot import RobotModel, RobotTerms
 from hybridtask.taskfile.spec import Task
 
 __all__ = ["ContactSystem", "InitialState", "SystemTerms", "build_system"]

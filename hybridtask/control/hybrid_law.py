@@ -7,10 +7,10 @@ The environment's dynamics (14b) completes (λ_A, s̈_D), and u solves
 
     J B⁻¹ u = Q [λ_A; λ_R; s̈_K] − m            (33), which equals (39) on the same data,
 
-through the QP of :mod:`hybridtask.inverse_dynamics` that resolves (J B⁻¹)*.
+through the QP of :mod:`hybridtask.control.torque_qp` that resolves (J B⁻¹)*.
 
 This is the readable reference implementation (numpy); compile and simulate evaluate the
-same law compiled (:mod:`hybridtask.kernels`, :mod:`hybridtask.sample_kernels`), and
+same law compiled (:mod:`hybridtask.model.coupled_kernels`, :mod:`hybridtask.run.step_kernels`), and
 ``tests/test_kernels.py`` asserts they agree.
 """
 
@@ -22,9 +22,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
-from hybridtask.reference import ReferenceSample, solve_environment_mix
-from hybridtask.system import ContactSystem, SystemTerms
+from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
+from hybridtask.model.system import ContactSystem, SystemTerms
+from hybridtask.run.reference import ReferenceSample, solve_environment_mix
 
 __all__ = ["OBJECTIVES", "ControlOutput", "Gains", "HybridInverseDynamics"]
 

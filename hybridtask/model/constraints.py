@@ -11,8 +11,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.buffered import BufferedFunction
-from hybridtask.environment import EnvironmentModel
+from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.environment import EnvironmentModel
 from hybridtask.taskfile.expressions import parse_expression
 from hybridtask.taskfile.spec import ConstraintSpec
 

@@ -22,8 +22,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.buffered import BufferedFunction
 from hybridtask.errors import NonFiniteError, TaskFileError
+from hybridtask.model.buffered import BufferedFunction
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
 

@@ -1,6 +1,6 @@
 """Compiled kernels of the coupled model: one CasADi function call per evaluation.
 
-:mod:`hybridtask.coupled` and :mod:`hybridtask.hybrid_control` are the readable reference
+:mod:`hybridtask.model.coupled` and :mod:`hybridtask.control.hybrid_law` are the readable reference
 implementation in numpy; evaluated per sample they cost ~80 µs in small-array overheads.
 Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
 side of (33), the closed-form weighted least-norm torques of SPEC §7 and the forward
@@ -17,10 +17,10 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.buffered import BufferedFunction
-from hybridtask.coupled import ForwardDynamics
-from hybridtask.environment import EnvironmentModel
-from hybridtask.robot import RobotTerms
+from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.coupled import ForwardDynamics
+from hybridtask.model.environment import EnvironmentModel
+from hybridtask.model.robot import RobotTerms
 
 __all__ = ["ControlKernelOutput", "CoupledKernels"]
 

@@ -18,24 +18,24 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
-from hybridtask.constraints import ContactConstraints
-from hybridtask.coupled import Jamming, coupled_terms, jamming, rank_J_T
-from hybridtask.environment import (
+from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
+from hybridtask.model.constraints import ContactConstraints
+from hybridtask.model.coupled import Jamming, coupled_terms, jamming, rank_J_T
+from hybridtask.model.environment import (
     MAX_CHECK_SAMPLES,
     NON_FINITE_HINT,
     EnvironmentModel,
     EnvironmentTerms,
 )
-from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
-from hybridtask.reference import (
+from hybridtask.model.system import ContactSystem, build_system
+from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.reference import (
     MAX_STEPS,
     TaskProfiles,
     reference_trajectory,
     require_work,
     task_profiles,
 )
-from hybridtask.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.expressions import expression_names
 from hybridtask.taskfile.spec import ConstraintSpec, Expr, Task

@@ -22,8 +22,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
-from hybridtask.compiler import (
+from hybridtask.commands.compile import (
     compile_samples,
     desired_values,
     frames_of,
@@ -31,13 +30,15 @@ from hybridtask.compiler import (
     plan_log,
     solve_torques,
 )
+from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
-from hybridtask.integration import State, kernel_evaluator, zoh_step
-from hybridtask.inverse_dynamics import TorqueQP
-from hybridtask.kernels import CoupledKernels
 from hybridtask.log import McapLogWriter, read_log
+from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
-from hybridtask.reference import (
+from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.integration import State, kernel_evaluator, zoh_step
+from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
     TaskProfiles,
@@ -46,8 +47,7 @@ from hybridtask.reference import (
     retimed,
     task_profiles,
 )
-from hybridtask.sample_kernels import SampleKernels
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
@@ -377,7 +377,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
                   force: bool = False) -> SimulationResult:
     """Simulate a task; stream the simulation's MCAP to ``log`` if given.
 
-    ``log`` is checked as compile's output is (:func:`hybridtask.compiler.compile_task`):
+    ``log`` is checked as compile's output is (:func:`hybridtask.commands.compile.compile_task`):
     never an input (the task's files, the torques log), never a file hybridtask did not
     write unless ``force``; ``/dev/null`` writes nothing.
     """

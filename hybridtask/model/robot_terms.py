@@ -1,6 +1,6 @@
 """The robot's dynamic terms (SPEC §1, §4) as CasADi SX expressions of (q, q̇).
 
-:func:`symbolic_robot_terms` rebuilds what :meth:`hybridtask.robot.RobotModel.terms` gets from
+:func:`symbolic_robot_terms` rebuilds what :meth:`hybridtask.model.robot.RobotModel.terms` gets from
 Pinocchio's algorithms — B(q) (CRBA, armature on the diagonal), n(q, q̇) = RNEA(q, q̇, 0) + D q̇,
 the ``LOCAL_WORLD_ALIGNED`` Jacobian J of the contact frame C (linear rows first), J̇q̇ = the
 *classical* acceleration of C at q̈ = 0, and C's pose — from the *data* of a ``pin.Model`` only
@@ -502,7 +502,7 @@ def symbolic_robot_terms(
 ) -> SymbolicRobotTerms:
     """B, n, J, J̇q̇ and the pose of frame ``frame_id`` as SX expressions of (q, q̇).
 
-    Equal (to rounding) to :meth:`hybridtask.robot.RobotModel.terms` for the same model:
+    Equal (to rounding) to :meth:`hybridtask.model.robot.RobotModel.terms` for the same model:
     B = CRBA + ``model.armature`` on the diagonal, n = nonLinearEffects (with
     ``model.gravity``) + D q̇, J the ``LOCAL_WORLD_ALIGNED`` frame Jacobian (linear rows first),
     J̇q̇ the classical acceleration of the frame at q̈ = 0 in W.

@@ -1,7 +1,7 @@
 """``compile``: the task's joint-torque trajectory by the paper's inverse dynamics (SPEC §8).
 
 Compile is the ideal closed loop on the task's own model: at each sample the hybrid law
-(:mod:`hybridtask.hybrid_control`) computes u from the reference and the state, u is held
+(:mod:`hybridtask.control.hybrid_law`) computes u from the reference and the state, u is held
 over the sample while the coupled dynamics are integrated, and the coupling k(q) = Γ(s),
 Jq̇ = Tṡ is restored. Every sample is checked and streamed to the MCAP log, so memory does
 not grow with the task's duration.
@@ -21,17 +21,19 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from hybridtask.checks import CheckResult, CheckTracker, check_tolerances
-from hybridtask.constraints import ContactConstraints
-from hybridtask.coupled import ForwardDynamics
+from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
+from hybridtask.control.hybrid_law import ControlOutput
+from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
 from hybridtask.errors import HybridTaskError
-from hybridtask.hybrid_control import ControlOutput
-from hybridtask.integration import State, Work
-from hybridtask.inverse_dynamics import TorqueQP, TorqueSolution
-from hybridtask.kernels import ControlKernelOutput
 from hybridtask.log import McapLogWriter
+from hybridtask.model.constraints import ContactConstraints
+from hybridtask.model.coupled import ForwardDynamics
+from hybridtask.model.coupled_kernels import ControlKernelOutput
+from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output
-from hybridtask.reference import (
+from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.integration import State, Work
+from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
     TaskProfiles,
@@ -40,11 +42,9 @@ from hybridtask.reference import (
     retimed,
     task_profiles,
 )
-from hybridtask.sample_kernels import SampleKernels
-from hybridtask.system import ContactSystem, build_system
+from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
-from hybridtask.validate_task import DAMPING_HINT, damping_sample_ratio
 
 __all__ = [
     "CompileResult",

@@ -12,8 +12,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.environment import EnvironmentTerms
-from hybridtask.robot import RobotTerms
+from hybridtask.model.environment import EnvironmentTerms
+from hybridtask.model.robot import RobotTerms
 
 __all__ = [
     "CoupledTerms",

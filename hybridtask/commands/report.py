@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from hybridtask import __version__
+from hybridtask.commands.simulate import SimulationResult
 from hybridtask.errors import TaskFileError
 from hybridtask.inputs import reason_of
 from hybridtask.outputs import (
@@ -33,7 +34,6 @@ from hybridtask.outputs import (
     make_folder,
     plan_output,
 )
-from hybridtask.simulator import SimulationResult
 
 __all__ = [
     "PLOT_SIZE",

@@ -1,0 +1,2 @@
+"""The commands of the command line as library functions: validate, compile, simulate and
+the simulation report."""
