@@ -13,7 +13,6 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.environment import EnvironmentModel
-from hybridtask.taskfile.expressions import parse_expression
 from hybridtask.taskfile.spec import ConstraintSpec
 
 __all__ = ["ContactConstraints"]
@@ -26,21 +25,18 @@ class ContactConstraints:
         self.names = tuple(f"constraint.{c.name}" for c in constraints)
         lam_A = ca.SX.sym("lambda_A", env.d)
         lam_R = ca.SX.sym("lambda_R", 6 - env.e)
-        symbols = env.symbols
-        for i, name in enumerate(env.active_names):
-            symbols[name] = lam_A[i]
-        for i, name in enumerate(env.reaction_names):
-            symbols[name] = lam_R[i]
-        margins = [parse_expression(c.expression, symbols, allow_comparison=True)
-                   for c in constraints]
+        forces = {name: lam_A[i] for i, name in enumerate(env.active_names)}
+        forces.update({name: lam_R[i] for i, name in enumerate(env.reaction_names)})
+        margins = [env.parse(c.expression, forces, allow_comparison=True) for c in constraints]
         fn = ca.Function("contact_constraints",
-                         [ca.vertcat(env.s_symbol, env.sdot_symbol, lam_A, lam_R)],
+                         [ca.vertcat(env.s_symbol, env.sdot_symbol, lam_A, lam_R, env.p_symbol)],
                          [ca.densify(ca.vertcat(*margins)) if margins else ca.SX(0, 1)])
         self._eval = BufferedFunction(fn)
+        self._p = env.p_values
 
     def margins(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
                 lambda_R: ArrayLike) -> NDArray[np.float64]:
         """The margin of each constraint (≥ 0: satisfied), in the order of the task file."""
         if not self.names:
             return np.zeros(0)
-        return self._eval(s, sdot, lambda_A, lambda_R)
+        return self._eval(s, sdot, lambda_A, lambda_R, self._p)

@@ -84,7 +84,7 @@ class CoupledKernels:
         k, d, e = env.k, env.d, env.e
         self.motion_mask = np.asarray(motion_mask, dtype=bool)
         sym = env.symbolic_terms()
-        s, sd = env.s_symbol, env.sdot_symbol
+        s, sd, p = env.s_symbol, env.sdot_symbol, env.p_symbol
         B, nv = ca.SX.sym("B", n, n), ca.SX.sym("n", n)
         J, Jdq = ca.SX.sym("J", 6, n), ca.SX.sym("Jdq", 6)
         T, Y_A, Y_R, B_E, n_E = sym.T, sym.Y_A, sym.Y_R, sym.B_E, sym.n_E
@@ -119,7 +119,7 @@ class CoupledKernels:
             return [qdd, ca.vertcat(sdd_K, sdd_D), lam_A, lam_R, F, power]
 
         u = ca.SX.sym("u", n)
-        self._forward = _Kernel("forward_dynamics", [*robot_in, u], dynamics(u))
+        self._forward = _Kernel("forward_dynamics", [*robot_in, u, p], dynamics(u))
 
         # The hybrid law: commanded s̈ (PD + hold acceleration + bias), profiles of λ.
         s_ref, sd_ref, sdd_ref = ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym(
@@ -144,7 +144,8 @@ class CoupledKernels:
             u_ref = ca.mtimes(B, qdd_ref) + nv + ca.mtimes(J.T, F)
             u_cf = u_ref + ca.mtimes(J.T, ca.solve(Linv, rhs - ca.mtimes(A, u_ref)))
         self._control = _Kernel(
-            "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, qdd_ref],
+            "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, qdd_ref,
+                           p],
             [u_cf, A, rhs, W, u_ref, lam_A, lam_R_in, sdd_cmd, F, Q])
 
     def _mix(self, T_D: ca.SX, Y_A: ca.SX, B_E: ca.SX, n_E: ca.SX, sdd_D: ca.SX,
@@ -174,7 +175,7 @@ class CoupledKernels:
                 ) -> tuple[ForwardDynamics, Array]:
         """(26)–(29) under u, and the powers (vᵀF [W], dissipated by the environment [W])."""
         qdd, sdd, lam_A, lam_R, F, power = self._forward(rt.B, rt.n, rt.J, rt.Jdot_qdot, s,
-                                                         sdot, u)
+                                                         sdot, u, self.env.p_values)
         return ForwardDynamics(qdd, sdd, lam_A, lam_R, F), power
 
     def control(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, s_ref: ArrayLike,
@@ -183,5 +184,5 @@ class CoupledKernels:
                 ) -> ControlKernelOutput:
         """The hybrid law (33)/(39) with the closed-form right inverse of J B⁻¹."""
         out = self._control(rt.B, rt.n, rt.J, rt.Jdot_qdot, s, sdot, s_ref, sdot_ref, sddot_ref,
-                            (kp, kd), lambda_A, lambda_R, qddot_ref)
+                            (kp, kd), lambda_A, lambda_R, qddot_ref, self.env.p_values)
         return ControlKernelOutput(*out)

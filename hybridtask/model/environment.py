@@ -7,7 +7,9 @@ From the task's expressions, CasADi builds once, by automatic differentiation:
 - Y_A(s), active directions (16)–(21), named or the D-columns of Tᵀ's W-pseudoinverse;
 - B_E(s_D) and n_E(s_D, ṡ_D) of (14b) from K_E, P_E, R_E and extra forces.
 
-All of it is one compiled function of (s, ṡ); :meth:`EnvironmentModel.terms` evaluates it.
+All of it is one compiled function of (s, ṡ, p); :meth:`EnvironmentModel.terms` evaluates it.
+The task's parameters p are an input of every function, never constants folded into them:
+tasks that differ only in their numbers share the same functions (and compiled code).
 Each expression of the task, with the derivatives of it the model takes, is also a function
 of its own, so a NaN or inf is blamed on the expression that makes it: at s₀ when the model is
 built, and along any states with :meth:`EnvironmentModel.first_non_finite`.
@@ -148,7 +150,7 @@ class EnvironmentModel:
 
     Args:
         spec: the environment section of the task.
-        parameters: the task's parameters (numbers), substituted as constants.
+        parameters: the task's parameters (numbers): the values of the symbol :attr:`p_symbol`.
     """
 
     def __init__(self, spec: EnvironmentSpec, parameters: Mapping[str, float]) -> None:
@@ -169,7 +171,14 @@ class EnvironmentModel:
         )
         self._s = ca.SX.sym("s", self.e)
         self._sd = ca.SX.sym("sdot", self.e)
-        sym: dict[str, ca.SX] = {p: ca.SX(v) for p, v in self.parameters.items()}
+        self.parameter_names = tuple(self.parameters)
+        self._p = ca.SX.sym("p", len(self.parameter_names))
+        self.p_values = np.array([self.parameters[n] for n in self.parameter_names], dtype=float)
+        sym: dict[str, ca.SX] = {n: self._p[i] for i, n in enumerate(self.parameter_names)}
+        # The same names with the parameters as numbers: parsed once with these too, so that a
+        # part of an expression made of parameters only is refused where it overflows (a
+        # symbolic g*g times 0 would fold to 0 and hide it).
+        self._numbers = {n: ca.SX(float(v)) for n, v in self.parameters.items()}
         for i, name in enumerate(self.names):
             sym[name] = self._s[i]
             sym[f"{name}_dot"] = self._sd[i]
@@ -187,7 +196,7 @@ class EnvironmentModel:
                    self._position, self._rotation]
         self._shapes = [o.shape for o in outputs]
         flat = ca.densify(ca.vertcat(*[ca.vec(o) for o in outputs]))
-        x = ca.vertcat(self._s, self._sd)
+        x = ca.vertcat(self._s, self._sd, self._p)
         self._terms_fn = ca.Function("environment_terms", [x], [flat])
         self._energy_fn = ca.Function(
             "environment_energy", [x],
@@ -201,8 +210,20 @@ class EnvironmentModel:
     def _expr(self, expr: Expr) -> ca.SX:
         """``expr`` compiled over the model's symbols (once)."""
         if expr not in self._parsed:
-            self._parsed[expr] = parse_expression(expr, self._symbols)
+            self._parsed[expr] = self.parse(expr)
         return self._parsed[expr]
+
+    def parse(self, expr: Expr, extra: Mapping[str, ca.SX] | None = None, *,
+              allow_comparison: bool = False) -> ca.SX:
+        """``expr`` over the parameters, coordinates, rates (and ``extra`` symbols).
+
+        A part made of parameters only that is NaN or inf is refused where it is written.
+        """
+        extra = extra or {}
+        parse_expression(expr, {**self._symbols, **self._numbers, **extra},
+                         allow_comparison=allow_comparison)
+        return parse_expression(expr, {**self._symbols, **extra},
+                                allow_comparison=allow_comparison)
 
     def _column(self, exprs: tuple[Expr, ...]) -> ca.SX:
         return ca.vertcat(*[self._expr(x) for x in exprs])
@@ -239,11 +260,11 @@ class EnvironmentModel:
         return fields
 
     def _build_finite_check(self) -> None:
-        """Functions of (s, ṡ) counting the finite entries of each part that is not constant.
+        """Functions of (s, ṡ, p) counting the finite entries of each part that is not constant.
 
         (A constant part is finite: the parser refuses NaN and inf constants.)
         """
-        x = ca.vertcat(self._s, self._sd)
+        x = ca.vertcat(self._s, self._sd, self._p)
         self._checked = [(i, order) for i, field in enumerate(self._fields)
                          for order, part in enumerate(field.parts)
                          if part.numel() and ca.depends_on(part, x)]
@@ -299,7 +320,8 @@ class EnvironmentModel:
             n_r = 6 - self.e
             self.reaction_names = tuple(f"r{i + 1}" for i in range(n_r))
             P0 = np.array(
-                ca.Function("P", [self._s, self._sd], [projector])(self.s0, self.sdot0)
+                ca.Function("P", [self._s, self._sd, self._p], [projector])(
+                    self.s0, self.sdot0, self.p_values)
             )
             if not np.all(np.isfinite(P0)):
                 raise TaskFileError(spec.location, "the reaction directions Y_R cannot be "
@@ -351,7 +373,7 @@ class EnvironmentModel:
                                 "rates (its Hessian in the rates depends on the rates)")
         sd_zero = {f"{n}_dot": 0.0 for n in self.names_D}
         lin = ca.substitute(ca.vertcat(K, ca.gradient(K, sdD)), sdD, ca.SX.zeros(d))
-        probe = ca.Function("probe", [self._s], [lin])(self.s0)
+        probe = ca.Function("probe", [self._s, self._p], [lin])(self.s0, self.p_values)
         if np.max(np.abs(np.array(probe))) > 1e-12:
             raise TaskFileError(lag.kinetic.location, "the kinetic energy must be quadratic in the "
                                 f"rates: it has a constant or linear term at {sd_zero}")
@@ -363,7 +385,7 @@ class EnvironmentModel:
         dR = ca.gradient(R, sdD)
         # A singular B_E leaves (14b) without a solution: refused here. An indefinite one is
         # a model that exists but is not physical: the check BE_min_eigenvalue reports it.
-        B0 = np.array(ca.Function("B_E", [self._s], [B])(self.s0))
+        B0 = np.array(ca.Function("B_E", [self._s, self._p], [B])(self.s0, self.p_values))
         eig = np.abs(np.linalg.eigvalsh(0.5 * (B0 + B0.T)))
         if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
             raise TaskFileError(lag.kinetic.location, "the environment's inertia B_E = "
@@ -379,7 +401,7 @@ class EnvironmentModel:
 
     def terms(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentTerms:
         """T, Ṫṡ, Y_R, Y_A, B_E, n_E and Γ(s) at (s, ṡ) (5)–(6), (8), (14b), (16)."""
-        flat = self._terms_eval(s, sdot)
+        flat = self._terms_eval(s, sdot, self.p_values)
         if not np.all(np.isfinite(flat)):
             self._raise_not_finite(flat, s, sdot)
         out = []
@@ -405,18 +427,21 @@ class EnvironmentModel:
             n = len(chunk)
             if n not in self._total_evals:
                 self._total_evals[n] = BufferedFunction(self._total_fn.map(n))
-            bad = np.flatnonzero(self._total_evals[n](chunk.T) != total)
+            p = np.repeat(self.p_values[:, None], n, axis=1)
+            bad = np.flatnonzero(self._total_evals[n](np.vstack((chunk.T, p))) != total)
             if bad.size:
                 return self._describe(start + int(bad[0]), chunk[bad[0]])
         return None
 
     def _describe(self, sample: int, state: NDArray[np.float64]) -> NonFinite:
         """The first part (value, 1st or 2nd derivatives of a field) not finite at ``state``."""
-        counts = np.asarray(self._counts_fn(state), dtype=float).ravel()
+        x = np.concatenate((state, self.p_values))
+        counts = np.asarray(self._counts_fn(x), dtype=float).ravel()
         i, order = self._checked[int(np.argmax(counts != self._expected))]
         field = self._fields[i]
-        probe = ca.Function("probe", [ca.vertcat(self._s, self._sd)], [field.parts[order]])
-        values = np.asarray(probe(state), dtype=float).ravel()
+        probe = ca.Function("probe", [ca.vertcat(self._s, self._sd, self._p)],
+                            [field.parts[order]])
+        values = np.asarray(probe(x), dtype=float).ravel()
         entry = int(np.argmax(~np.isfinite(values)))
         text = f"'{field.expr.text}'"
         what = text if order == 0 else f"the derivative {field.labels[order - 1][entry]} of {text}"
@@ -467,7 +492,7 @@ class EnvironmentModel:
         Raises:
             NonFiniteError: one is NaN or inf at a finite state (blamed on its expression).
         """
-        values = self._energy_eval(s, sdot)
+        values = self._energy_eval(s, sdot, self.p_values)
         if not np.all(np.isfinite(values)) and np.all(np.isfinite(np.concatenate(
                 (np.ravel(s), np.ravel(sdot))))):
             finding = self.first_non_finite(np.ravel(s), np.ravel(sdot))  # one state
@@ -477,13 +502,14 @@ class EnvironmentModel:
         return EnvironmentEnergy(float(k), float(p), float(w))
 
     def symbolic_terms(self) -> SymbolicTerms:
-        """The expressions behind :meth:`terms`, in the symbols :attr:`s_symbol`, ṡ."""
+        """The expressions behind :meth:`terms`, in the symbols :attr:`s_symbol`, ṡ and
+        :attr:`p_symbol` (whose values are :attr:`p_values`)."""
         return SymbolicTerms(self._T, self._Tdot_sdot, self._Y_R, self._Y_A, self._B_E,
                              self._n_E, self._position, self._rotation, self._dissipated_power)
 
     @property
     def symbols(self) -> dict[str, ca.SX]:
-        """Parameters (constants), coordinates and their ``_dot`` rates, by name."""
+        """Parameters (entries of :attr:`p_symbol`), coordinates and their rates, by name."""
         return dict(self._symbols)
 
     @property
@@ -495,3 +521,8 @@ class EnvironmentModel:
     def sdot_symbol(self) -> ca.SX:
         """The CasADi symbol of ṡ."""
         return self._sd
+
+    @property
+    def p_symbol(self) -> ca.SX:
+        """The CasADi symbol of the parameters, in the order of :attr:`parameter_names`."""
+        return self._p

@@ -86,7 +86,9 @@ class SampleKernels:
         self.coupled = CoupledKernels(env, n, motion_mask, objective)
         rob = symbolic_robot_function(robot.model, robot.frame_id, robot.damping)
         sym = env.symbolic_terms()
-        env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol],
+        p = env.p_symbol  # the task's parameters: an input, never constants in the code
+        self._p = env.p_values
+        env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol, p],
                              [sym.T, sym.position, sym.rotation])
         control_fn = self.coupled._control.function
         forward_fn = self.coupled._forward.function
@@ -100,35 +102,35 @@ class SampleKernels:
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
         # -- the hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks
         if with_control:
-            self._build_control(rob, control_fn, robot_in, q, qd, s, sd, compile_c)
-        self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, compile_c)
+            self._build_control(rob, control_fn, robot_in, q, qd, s, sd, p, compile_c)
+        self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, p, compile_c)
 
     def _build_control(self, rob: ca.Function, control_fn: ca.Function,
                        robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
-                       sd: ca.SX, compile_c: bool) -> None:
+                       sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
         n, e, d = self.n, self.e, self.d
         extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
                  ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
                  ca.SX.sym("qdd_ref", n)]
-        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra))
+        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra, p))
         _, _, J0, _, p0, R0 = rob(q, qd)
         outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
-        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra)],
+        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, p)],
                          [ca.densify(ca.vertcat(*outs))], {"cse": True})
         self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
 
     def _build_step(self, rob: ca.Function, env_fn: ca.Function, forward_fn: ca.Function,
                     robot_in: Callable[..., list[ca.SX]], D: ca.DM, q: ca.SX, qd: ca.SX,
-                    s: ca.SX, sd: ca.SX, compile_c: bool) -> None:
+                    s: ca.SX, sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
         """One RK4 step with u held, its work terms, the coupling restored."""
         n, e, k = self.n, self.e, self.k
         u, h = ca.SX.sym("u", n), ca.SX.sym("h")
 
         def stage(xq: ca.SX, xqd: ca.SX, xs: ca.SX, xsd: ca.SX) -> tuple[ca.SX, ...]:
-            out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd), u))
+            out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd), u, p))
             qdd, sdd = out[:n], out[n:n + e]
             lam = out[n + e:n + e + 6 - k]
             F = out[n + e + 6 - k:n + e + 12 - k]
@@ -149,7 +151,7 @@ class SampleKernels:
         work = h / 6 * (p1 + 2 * p2 + 2 * p3 + p4)
         # restore k(q) = Γ(s): one Gauss–Newton step on the world-frame pose error
         _, _, J_new, _, p_k, R_k = rob(q_new, qd_new)
-        T_new, p_G, R_G = env_fn(s_new, sd_new)
+        T_new, p_G, R_G = env_fn(s_new, sd_new, p)
         error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
         q_p = q_new + _least_norm(J_new, error)
         _, _, J_p, _, _, _ = rob(q_p, qd_new)
@@ -157,7 +159,7 @@ class SampleKernels:
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
         outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
-        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h)],
+        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, p)],
                          [ca.densify(ca.vertcat(*outs))],
                          {"cse": True})
         self._step = _Call(compiled_function(fn) if compile_c else fn, self._step_sizes)
@@ -167,7 +169,8 @@ class SampleKernels:
                 qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
         """The hybrid law at x; also J and k(q) there (for the checks)."""
         ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref, sddot_ref,
-                                     np.array([kp, kd]), lambda_A, lambda_R, qddot_ref)
+                                     np.array([kp, kd]), lambda_A, lambda_R, qddot_ref,
+                                     self._p)
         parts, j = [], 0
         for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):
             block = ctl[j:j + size]
@@ -180,7 +183,7 @@ class SampleKernels:
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
         q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift = self._step(
-            x.q, x.qdot, x.s, x.sdot, u, np.array([h]))
+            x.q, x.qdot, x.s, x.sdot, u, np.array([h]), self._p)
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
                           Work(*work.tolist()), mean, float(drift[0]), self._step.finite)

@@ -1,0 +1,72 @@
+"""The task's parameters are inputs of the compiled functions, never constants folded into them:
+tasks that differ only in their numbers share the generated code, and gcc runs once."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from conftest import load_builtin
+from helpers import with_parameters
+
+from hybridtask.model import robot_terms
+from hybridtask.model.coupled import forward_dynamics
+from hybridtask.model.system import build_system
+from hybridtask.run.integration import State
+from hybridtask.run.reference import task_profiles
+from hybridtask.run.step_kernels import SampleKernels
+
+CHANGED = {"I_c": 0.045, "m_c": 1.6, "D_c": 0.2, "l_c": 0.08, "g": 9.79}
+
+
+def _kernels(task: object, compile_c: bool) -> tuple[SampleKernels, object]:
+    system = build_system(task)  # type: ignore[arg-type]
+    profiles = task_profiles(task, system.environment)  # type: ignore[arg-type]
+    return SampleKernels(system, profiles.motion_mask, "min_torque", compile_c=compile_c), system
+
+
+def _source(fn: ca.Function) -> str:
+    generator = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})
+    generator.add(fn)
+    return str(generator.dump())
+
+
+def test_other_numbers_generate_the_same_code() -> None:
+    task = load_builtin("crank_free_knob")
+    nominal, _ = _kernels(task, compile_c=False)
+    changed, _ = _kernels(with_parameters(task, **CHANGED), compile_c=False)
+    for a, b in ((nominal._control.fn, changed._control.fn),
+                 (nominal._step.fn, changed._step.fn)):
+        assert _source(a) == _source(b)
+
+
+def test_other_numbers_run_no_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
+    task = load_builtin("crank_free_knob")
+    _kernels(task, compile_c=True)  # builds (or finds) the libraries once
+    calls: list[object] = []
+    real = robot_terms.subprocess.run
+
+    def counted(*args: object, **kwargs: object) -> object:
+        calls.append(args)
+        return real(*args, **kwargs)  # type: ignore[call-overload]
+
+    monkeypatch.setattr(robot_terms.subprocess, "run", counted)
+    _kernels(with_parameters(task, **CHANGED), compile_c=True)
+    assert calls == []
+
+
+def test_the_numbers_given_are_the_numbers_used() -> None:
+    """The changed task's compiled dynamics equal the numpy model at its own parameters."""
+    task = load_builtin("crank_free_knob")
+    fused, system = _kernels(with_parameters(task, **CHANGED), compile_c=True)
+    nominal, _ = _kernels(task, compile_c=True)
+    init = system.require_initial_state()  # type: ignore[attr-defined]
+    x = State(init.q, init.qdot, init.s, init.sdot)
+    u = np.linspace(-3.0, 3.0, system.robot.n)  # type: ignore[attr-defined]
+    st = system.terms(*x)  # type: ignore[attr-defined]
+    expected = forward_dynamics(st.robot, st.env, system.k, u, st.coupled)  # type: ignore[attr-defined]
+    got = fused.step(x, u, 1e-3).start
+    for a, b in zip(got, expected, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)
+    other = nominal.step(x, u, 1e-3).start
+    assert np.max(np.abs(other.sddot - got.sddot)) > 1e-3  # the parameters do act
