@@ -1,4 +1,5 @@
-"""``compile``: the task's joint-torque trajectory by the paper's inverse dynamics (SPEC §8).
+"""``compile``: the task's joint-torque trajectory by the paper's inverse dynamics
+(docs/model.md#the-two-loops-compile-and-simulate).
 
 Compile is the ideal closed loop on the task's own model: at each sample the hybrid law
 (:mod:`hybridtask.control.hybrid_law`) computes u from the reference and the state, u is held
@@ -236,7 +237,7 @@ def _conditioning(J: Array, Q: Array, Y_R: Array) -> dict[str, float]:
 
 
 class _EnergyAccount:
-    """Accumulates the energy balance of SPEC §10 over the samples."""
+    """Accumulates the energy balance (docs/model.md#energy-balance) over the samples."""
 
     def __init__(self, system: ContactSystem, x0: State) -> None:
         self.system = system
@@ -310,7 +311,7 @@ class _CompileRun:
         self.samples += 1
 
     def completed(self) -> None:
-        """The energy balance of the whole task (SPEC §10)."""
+        """The energy balance of the whole task (docs/model.md#energy-balance)."""
         assert self.energy is not None and self.last is not None
         r_robot, r_env = self.energy.residuals(self.last.state)
         self.tracker.update("energy_balance_robot", r_robot, None)

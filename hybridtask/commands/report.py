@@ -1,4 +1,5 @@
-"""The simulation report: PNG plots, a self-contained HTML page and a JSON summary (SPEC §9).
+"""The simulation report: PNG plots, a self-contained HTML page and a JSON summary
+(docs/model.md#the-two-loops-compile-and-simulate).
 
 Plots are drawn with matplotlib's Agg backend (no display needed) and embedded in
 ``report.html`` as base64 data, so the page opens from disk with no network.
@@ -140,7 +141,7 @@ def _plot_energy(r: SimulationResult, path: Path) -> Path:
                      lw=1.0)
     axes[1].set_ylabel("residual [J]")
     axes[1].legend(fontsize=8)
-    return _finish(fig, axes, "energy flows and balance (SPEC §10)", path)
+    return _finish(fig, axes, "energy flows and balance", path)
 
 
 PLOTS = {

@@ -1,4 +1,5 @@
-"""``simulate``: the coupled robot–environment system under a controller (SPEC §9).
+"""``simulate``: the coupled robot–environment system under a controller
+(docs/model.md#the-two-loops-compile-and-simulate).
 
 The plant is the task's model, optionally perturbed (``--set m_c=1.2``, ``--scale I_c=1.1``,
 a different robot damping). It is integrated by RK4 at a multiple of the control rate with
@@ -217,7 +218,8 @@ def _efforts(msg: object, names: list[str], where: str) -> list[float]:
 
 
 class _HybridController:
-    """(33)/(39) on the nominal model, PD on s, PI on measured λ (SPEC §9)."""
+    """(33)/(39) on the nominal model, PD on s, PI on measured λ
+    (docs/model.md#the-two-loops-compile-and-simulate)."""
 
     def __init__(self, nominal: ContactSystem, profiles: TaskProfiles) -> None:
         task = nominal.task
@@ -363,7 +365,7 @@ class _Record:
                 lambda_R=fd.lambda_R, desired=desired, checks=checks)
 
     def energy_checks(self) -> None:
-        """The energy balance over the whole simulation (SPEC §10)."""
+        """The energy balance over the whole simulation (docs/model.md#energy-balance)."""
         res = self.rows["energy_residual"][-1]
         self.tracker.update("energy_balance_robot", abs(res[0]) / max(
             self.abs_contact + self.abs_input, 1e-12), None)

@@ -1,4 +1,5 @@
-"""The hybrid inverse-dynamics law: force mode (33), motion mode (39) and their mix (SPEC §7).
+"""The hybrid inverse-dynamics law: force mode (33), motion mode (39) and their mix
+(docs/model.md#the-hybrid-law).
 
 At a state, the desired kinematic and motion-driven dynamic accelerations get a PD on the
 state error; force-driven active components and the reaction components take their
@@ -99,7 +100,8 @@ class HybridInverseDynamics:
 
     def _objective(self, q: Array, qdot: Array, terms: SystemTerms, F: Array
                    ) -> tuple[Array, Array]:
-        """(W_u, u_ref) of ½(u − u_ref)ᵀW_u(u − u_ref) for the selected objective (SPEC §7)."""
+        """(W_u, u_ref) of ½(u − u_ref)ᵀW_u(u − u_ref) for the selected objective
+        (docs/model.md#redundancy-the-torque-qp)."""
         r = terms.robot
         if self.objective == "min_torque":
             return self._identity, np.zeros(len(q))

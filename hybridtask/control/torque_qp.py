@@ -1,4 +1,5 @@
-"""Torque redundancy resolution: the right inverse (JB⁻¹)* of (33), (39) as a QP (SPEC §7).
+"""Torque redundancy resolution: the right inverse (JB⁻¹)* of (33), (39) as a QP
+(docs/model.md#redundancy-the-torque-qp).
 
 At one sample, choose the joint torques u [N·m] that
 
@@ -63,7 +64,8 @@ _INFEASIBLE = frozenset({"infeasible", "infeasible_inaccurate"})
 
 
 class TorqueSolution(NamedTuple):
-    """The torques of one sample and how well they satisfy the QP of SPEC §7.
+    """The torques of one sample and how well they satisfy the QP of
+    docs/model.md#redundancy-the-torque-qp.
 
     ``status``: ``"solved_closed_form"`` (no limit active, OSQP not called); ``"solved"``
     (the optimum, KKT-verified on OSQP's active set; should that verification fail while

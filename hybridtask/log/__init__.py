@@ -1,4 +1,4 @@
-"""MCAP output of a task (SPEC §11): JSON messages that Foxglove plots with no plugin.
+"""MCAP output of a task (README: MCAP output): JSON messages that Foxglove plots with no plugin.
 
 Every sample writes one message on each topic, with log_time = publish_time = the
 simulated time from the task's start in ns, ``round(t·1e9)`` (the output is reproducible:

@@ -1,4 +1,4 @@
-"""Streaming, atomic MCAP writer of a task's samples (SPEC §11)."""
+"""Streaming, atomic MCAP writer of a task's samples (README: MCAP output)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""User contact constraints, e.g. (53) λ_A ≥ 0 and (54) ‖λ_R‖ ≤ r λ_A (SPEC §6).
+"""User contact constraints, e.g. (53) λ_A ≥ 0 and (54) ‖λ_R‖ ≤ r λ_A
+(docs/model.md#contact-constraints).
 
 Each constraint is an expression with one comparison over the parameters, the coordinates,
 their rates and the force components by name; its margin (≥ 0 when satisfied) is checked at

@@ -1,4 +1,4 @@
-"""The coupled robot–environment model (paper §III, SPEC §5).
+"""The coupled robot–environment model (paper §III, docs/model.md#the-coupled-model).
 
 Given the robot's terms (B, n, J, J̇q̇) and the environment's (T, Ṫṡ, Y_R, Y_A, B_E, n_E) at
 one state, this module forms m and Q of (24), solves the forward dynamics (25)–(29), forms

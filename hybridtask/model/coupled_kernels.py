@@ -3,10 +3,10 @@
 :mod:`hybridtask.model.coupled` and :mod:`hybridtask.control.hybrid_law` are the readable reference
 implementation in numpy; evaluated per sample they cost ~80 µs in small-array overheads.
 Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
-side of (33), the closed-form weighted least-norm torques of SPEC §7 and the forward
-dynamics (25)–(29) — are built once as CasADi expressions of (B, n, J, J̇q̇, s, ṡ, …) and
-evaluated in place on numpy buffers (~10 µs). ``tests/test_kernels.py`` asserts both agree
-to 1e-10.
+side of (33), the closed-form weighted least-norm torques
+(docs/model.md#redundancy-the-torque-qp) and the forward dynamics (25)–(29) — are built
+once as CasADi expressions of (B, n, J, J̇q̇, s, ṡ, …) and evaluated in place on numpy
+buffers (~10 µs). ``tests/test_kernels.py`` asserts both agree to 1e-10.
 """
 
 from __future__ import annotations
@@ -75,7 +75,8 @@ class CoupledKernels:
         env: the environment model (its symbolic terms are reused).
         n: number of robot joints.
         motion_mask: per dynamic coordinate, True where driven by motion.
-        objective: ``min_torque``, ``min_acceleration`` or ``posture`` (SPEC §7).
+        objective: ``min_torque``, ``min_acceleration`` or ``posture``
+            (docs/model.md#redundancy-the-torque-qp).
     """
 
     def __init__(self, env: EnvironmentModel, n: int, motion_mask: ArrayLike,

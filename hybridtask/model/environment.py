@@ -1,4 +1,5 @@
-"""The environment: parameterization Γ(s) and its dynamics (paper §II–III, SPEC §2–3).
+"""The environment: parameterization Γ(s) and its dynamics (paper §II–III,
+docs/model.md#environment-parameterization).
 
 From the task's expressions, CasADi builds once, by automatic differentiation:
 

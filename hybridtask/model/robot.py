@@ -1,4 +1,4 @@
-"""The robot side of the contact (SPEC §1, §4): a URDF through Pinocchio.
+"""The robot side of the contact (docs/model.md#the-robot): a URDF through Pinocchio.
 
 :class:`RobotModel` loads a URDF, places its base in the world frame W, adds the contact frame
 C (a URDF frame plus a fixed tool offset) and evaluates the terms of the robot dynamics (14a)

@@ -1,4 +1,4 @@
-"""The robot's dynamic terms (SPEC §1, §4) as CasADi SX expressions of (q, q̇).
+"""The robot's dynamic terms (docs/model.md#the-robot) as CasADi SX expressions of (q, q̇).
 
 :func:`symbolic_robot_terms` rebuilds what :meth:`hybridtask.model.robot.RobotModel.terms` gets from
 Pinocchio's algorithms — B(q) (CRBA, armature on the diagonal), n(q, q̇) = RNEA(q, q̇, 0) + D q̇,

@@ -82,7 +82,8 @@ class ContactSystem:
         return float(np.linalg.norm(robot.J @ np.asarray(qdot) - env.T @ np.asarray(sdot)))
 
     def initial_state(self) -> InitialState:
-        """q₀ by IK to Γ(s₀) from the seed, q̇₀ least-norm from J q̇ = T ṡ₀ (SPEC §4).
+        """q₀ by IK to Γ(s₀) from the seed, q̇₀ least-norm from J q̇ = T ṡ₀
+        (docs/model.md#initial-state).
 
         Check ``converged``: an unreachable pose is reported, not raised.
         """

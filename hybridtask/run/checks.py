@@ -1,4 +1,5 @@
-"""The catalogue of checks (SPEC §10): names, default tolerances, worst values over a task.
+"""The catalogue of checks (docs/model.md#checks): names, default tolerances, worst values
+over a task.
 
 A check is either an upper bound (the value must stay ≤ tolerance: residuals, mismatches,
 cond(Q)) or a lower bound (the value must stay ≥ tolerance: σ_min, margins). Each check keeps
@@ -71,9 +72,9 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("sim_lambda_tracking", "max", 0.5, "N or N·m",
        "simulate: max |λ − λ_des| over force-driven λ_A and λ_R"),
     _d("energy_balance_robot", "max", 1e-6, "",
-       "|∫uᵀq̇ − ΔE_robot − ∫q̇ᵀDq̇ − ∫vᵀF| / ∫|vᵀF| + ∫|uᵀq̇| (SPEC §10)"),
+       "|∫uᵀq̇ − ΔE_robot − ∫q̇ᵀDq̇ − ∫vᵀF| / ∫|vᵀF| + ∫|uᵀq̇| (docs/model.md#energy-balance)"),
     _d("energy_balance_environment", "max", 1e-6, "",
-       "|∫vᵀF − Δ(K_E + P_E) − ∫ṡ_Dᵀ(∂R_E/∂ṡ_D − extra)| / ∫|vᵀF| (SPEC §10)"),
+       "|∫vᵀF − Δ(K_E + P_E) − ∫ṡ_Dᵀ(∂R_E/∂ṡ_D − extra)| / ∫|vᵀF| (docs/model.md#energy-balance)"),
 ])
 
 

@@ -2,10 +2,10 @@
 
 A step holds u over [t, t + h] (zero-order hold, as a controller applies it) and integrates
 (q, q̇, s, ṡ) by Heun's method (2 evaluations) or classical RK4 (4). The work terms of the
-energy balance (SPEC §10) are integrated over the step with the method's own weights, so
-the balance closes to the integrator's order. Integration drifts off the coupling
-k(q) = Γ(s), Jq̇ = Tṡ (the paper says so after (29)); :func:`project` restores it, s being
-the master: q is moved (least norm) onto Γ(s), q̇ onto T ṡ.
+energy balance (docs/model.md#energy-balance) are integrated over the step with the
+method's own weights, so the balance closes to the integrator's order. Integration drifts off
+the coupling k(q) = Γ(s), Jq̇ = Tṡ (the paper says so after (29)); :func:`project` restores
+it, s being the master: q is moved (least norm) onto Γ(s), q̇ onto T ṡ.
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ class State(NamedTuple):
 
 
 class Work(NamedTuple):
-    """Work over one step [J] (SPEC §10)."""
+    """Work over one step [J] (docs/model.md#energy-balance)."""
 
     input: float  # ∫uᵀq̇ dt
     robot_damping: float  # ∫q̇ᵀDq̇ dt
@@ -129,7 +129,7 @@ def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float, *, method: str =
 
 
 def least_norm(J: Array, v: Array) -> Array:
-    """The least-norm x with J x = v (J of full row rank) [SPEC §4]."""
+    """The least-norm x with J x = v (J of full row rank) (docs/model.md#integration)."""
     if J.shape[0] == J.shape[1]:
         return np.asarray(np.linalg.solve(J, v), dtype=np.float64)
     return np.asarray(J.T @ np.linalg.solve(J @ J.T, v), dtype=np.float64)

@@ -1,4 +1,4 @@
-"""Desired profiles of s and λ, shaped by ruckig (SPEC §6).
+"""Desired profiles of s and λ, shaped by ruckig (docs/model.md#profiles).
 
 Waypoint profiles are chained state-to-state ruckig segments, at rest at each waypoint
 (the community ruckig has no offline intermediate waypoints), jerk-limited, and stretched

@@ -1,4 +1,4 @@
-"""The task's desired trajectory in (s, λ) (paper §IV, SPEC §6).
+"""The task's desired trajectory in (s, λ) (paper §IV, docs/model.md#desired-trajectories).
 
 Each kinematic coordinate follows its motion profile (default: hold), each reaction
 component its force profile (default 0). Each dynamic coordinate i is driven by motion (its
@@ -77,7 +77,8 @@ class ReferenceSample(NamedTuple):
 
 
 def task_profiles(task: Task, env: EnvironmentModel) -> TaskProfiles:
-    """Shape every profile and decide the mode of each dynamic coordinate (SPEC §6)."""
+    """Shape every profile and decide the mode of each dynamic coordinate
+    (docs/model.md#desired-trajectories)."""
     section = task.task
     params = task.parameters
     motion: dict[str, Profile] = {}

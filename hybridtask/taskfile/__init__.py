@@ -1,4 +1,5 @@
-"""Task files: hardened YAML loading, schema validation, expressions, typed Task (SPEC §13)."""
+"""Task files: hardened YAML loading, schema validation, expressions, typed Task
+(docs/task-format.md)."""
 
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.loader import load_document

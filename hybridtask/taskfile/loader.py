@@ -1,4 +1,4 @@
-"""Hardened YAML loading with a (line, column) mark for every node (SPEC §13).
+"""Hardened YAML loading with a (line, column) mark for every node (docs/task-format.md).
 
 PyYAML's pure-Python safe loader, restricted: duplicate keys are errors, scalars resolve
 like YAML 1.2's core schema (``1e-3`` is a float, only ``true``/``false`` are booleans),

@@ -1,4 +1,4 @@
-"""Task file -> typed :class:`~hybridtask.taskfile.spec.Task` (SPEC §13).
+"""Task file -> typed :class:`~hybridtask.taskfile.spec.Task` (docs/task-format.md).
 
 Loads the YAML (:mod:`.loader`), validates it (:mod:`.schema`), then builds the typed task
 and runs the checks that need no robot or environment maths: names, counts, orders, files.

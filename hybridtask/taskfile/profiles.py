@@ -1,4 +1,5 @@
-"""Typed profiles of a task file: waypoints, inline samples, or a CSV table (SPEC §6)."""
+"""Typed profiles of a task file: waypoints, inline samples, or a CSV table
+(docs/model.md#profiles)."""
 
 from __future__ import annotations
 

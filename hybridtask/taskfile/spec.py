@@ -1,4 +1,4 @@
-"""The typed task: what a task file says, after parsing and schema validation (SPEC §13).
+"""The typed task: what a task file says, after parsing and schema validation (docs/task-format.md).
 
 Expressions stay text here (with their location); :mod:`hybridtask.model.environment` and
 :mod:`hybridtask.task` compile them to CasADi once the symbols are known.
@@ -93,7 +93,8 @@ class Rotation:
 
 @dataclass(frozen=True)
 class PoseSpec:
-    """Γ(s): position (three expressions) and rotation R = R₁R₂… (SPEC §2)."""
+    """Γ(s): position (three expressions) and rotation R = R₁R₂…
+    (docs/model.md#pose-and-velocity)."""
 
     position: tuple[Expr, Expr, Expr]
     rotation: tuple[Rotation, ...]
@@ -128,7 +129,7 @@ class EnvironmentSpec:
 
 @dataclass(frozen=True)
 class ProfileSpec:
-    """A desired profile of one coordinate or force component (SPEC §6).
+    """A desired profile of one coordinate or force component (docs/model.md#profiles).
 
     Either waypoints (shaped by ruckig with the limits, optional times from the start) or a
     table of samples (t, value) given inline or in a CSV file.
@@ -148,7 +149,7 @@ class ProfileSpec:
 
 @dataclass(frozen=True)
 class RedundancySpec:
-    """How (JB⁻¹)* is chosen (SPEC §7)."""
+    """How (JB⁻¹)* is chosen (docs/model.md#redundancy-the-torque-qp)."""
 
     objective: str = "min_torque"  # min_torque | min_acceleration | posture
     posture: tuple[float, ...] | None = None
@@ -160,7 +161,8 @@ class RedundancySpec:
 
 @dataclass(frozen=True)
 class FeedbackSpec:
-    """Gains of simulate's hybrid controller: PD on s errors, PI on λ errors (SPEC §9)."""
+    """Gains of simulate's hybrid controller: PD on s errors, PI on λ errors
+    (docs/model.md#the-two-loops-compile-and-simulate)."""
 
     kp: float = 400.0  # [1/s²]
     kd: float = 40.0  # [1/s]
