@@ -1,7 +1,10 @@
-"""The task's parameters are inputs of the compiled functions, never constants folded into them:
+"""The task's numbers are inputs of the compiled functions, never constants folded into them —
+the environment's parameters, the robot's base placement, tool offset, damping and armature:
 tasks that differ only in their numbers share the generated code, and gcc runs once."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import casadi as ca
 import numpy as np
@@ -15,8 +18,18 @@ from hybridtask.model.system import build_system
 from hybridtask.run.integration import State
 from hybridtask.run.reference import task_profiles
 from hybridtask.run.step_kernels import SampleKernels
+from hybridtask.taskfile.spec import Task, Transform
 
 CHANGED = {"I_c": 0.045, "m_c": 1.6, "D_c": 0.2, "l_c": 0.08, "g": 9.79}
+
+
+def _changed(task: Task) -> Task:
+    """Other parameters, and the robot moved, turned and given another tool and joints."""
+    robot = dataclasses.replace(
+        task.robot, base=Transform((0.02, -0.03, 0.01), (0.01, -0.02, 0.05)),
+        tool=Transform((0.0, 0.01, 0.055), (0.0, -1.5707963267948966, 0.02)),
+        damping=tuple(0.3 + 0.1 * i for i in range(6)), armature=(0.12,))
+    return dataclasses.replace(with_parameters(task, **CHANGED), robot=robot)
 
 
 def _kernels(task: object, compile_c: bool) -> tuple[SampleKernels, object]:
@@ -34,7 +47,7 @@ def _source(fn: ca.Function) -> str:
 def test_other_numbers_generate_the_same_code() -> None:
     task = load_builtin("crank_free_knob")
     nominal, _ = _kernels(task, compile_c=False)
-    changed, _ = _kernels(with_parameters(task, **CHANGED), compile_c=False)
+    changed, _ = _kernels(_changed(task), compile_c=False)
     for a, b in ((nominal._control.fn, changed._control.fn),
                  (nominal._step.fn, changed._step.fn)):
         assert _source(a) == _source(b)
@@ -51,14 +64,15 @@ def test_other_numbers_run_no_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
         return real(*args, **kwargs)  # type: ignore[call-overload]
 
     monkeypatch.setattr(robot_terms.subprocess, "run", counted)
-    _kernels(with_parameters(task, **CHANGED), compile_c=True)
+    _kernels(_changed(task), compile_c=True)
     assert calls == []
 
 
 def test_the_numbers_given_are_the_numbers_used() -> None:
-    """The changed task's compiled dynamics equal the numpy model at its own parameters."""
+    """The changed task's compiled dynamics equal the numpy model (Pinocchio) at its own
+    numbers."""
     task = load_builtin("crank_free_knob")
-    fused, system = _kernels(with_parameters(task, **CHANGED), compile_c=True)
+    fused, system = _kernels(_changed(task), compile_c=True)
     nominal, _ = _kernels(task, compile_c=True)
     init = system.require_initial_state()  # type: ignore[attr-defined]
     x = State(init.q, init.qdot, init.s, init.sdot)

@@ -274,8 +274,11 @@ class RobotModel:
         "_lower",
         "_model",
         "_n",
+        "_parent_frame_id",
+        "_placement",
         "_seed",
         "_tool",
+        "_unplaced",
         "_upper",
         "_upper_mask",
         "_urdf_path",
@@ -294,9 +297,12 @@ class RobotModel:
     _lower: NDArray[np.float64]
     _model: pin.Model
     _n: int
+    _parent_frame_id: int
+    _placement: NDArray[np.float64]
     _seed: NDArray[np.float64]
     _tool: pin.SE3
     _upper: NDArray[np.float64]
+    _unplaced: pin.Model
     _upper_mask: NDArray[np.bool_]
     _urdf_path: Path
     _urdf_text: str
@@ -429,6 +435,7 @@ class RobotModel:
             names = [f.name for f in model.frames if f.name != "universe"]
             raise UnknownNameError(where("frame"), "frame", frame, dict.fromkeys(names))
         parent_frame_id = model.getFrameId(frame)
+        unplaced = pin.Model(model)  # as the URDF places it: the compiled terms' constants
 
         # Base placement: every joint and frame attached to the universe moves with it.
         base_se3 = transform_to_se3(base)
@@ -524,6 +531,12 @@ class RobotModel:
         self._frame_name = frame
         self._tool = tool_se3
         self._base = base_se3
+        unplaced.armature = np.zeros(n)
+        self._unplaced = unplaced
+        self._parent_frame_id = parent_frame_id
+        self._placement = _readonly(np.concatenate(
+            [np.asarray(x, dtype=np.float64) for x in (base.xyz, base.rpy, tool.xyz, tool.rpy)]
+            + [damp, arm]))
         self._lower = _readonly(lower)
         self._upper = _readonly(upper)
         self._velocity = _readonly(velocity)
@@ -544,6 +557,23 @@ class RobotModel:
     def n(self) -> int:
         """Number of joints (nq = nv = n)."""
         return self._n
+
+    @property
+    def unplaced_model(self) -> pin.Model:
+        """The model as the URDF places it (no base placement, no tool, no armature)."""
+        return self._unplaced
+
+    @property
+    def parent_frame_id(self) -> int:
+        """The index of C's parent frame (the task's ``robot.frame``) in the models."""
+        return self._parent_frame_id
+
+    @property
+    def placement(self) -> NDArray[np.float64]:
+        """The numbers of the robot in the task: base xyz [m], rpy [rad], tool xyz [m], rpy
+        [rad], damping (n), armature (n): the input ``placement`` of
+        :func:`hybridtask.model.robot_terms.placed_robot_function`."""
+        return self._placement
 
     @property
     def joint_names(self) -> tuple[str, ...]:

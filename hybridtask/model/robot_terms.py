@@ -53,6 +53,8 @@ __all__ = [
     "SUPPORTED_JOINTS",
     "SymbolicRobotTerms",
     "compiled_function",
+    "placed_robot_function",
+    "placement_size",
     "symbolic_robot_function",
     "symbolic_robot_terms",
 ]
@@ -499,6 +501,8 @@ def symbolic_robot_terms(
     qdot: ca.SX,
     *,
     mass_matrix: Literal["crba", "rnea"] = "crba",
+    gravity: Vec3 | None = None,
+    tool: tuple[Mat3, Vec3] | None = None,
 ) -> SymbolicRobotTerms:
     """B, n, J, J̇q̇ and the pose of frame ``frame_id`` as SX expressions of (q, q̇).
 
@@ -516,6 +520,8 @@ def symbolic_robot_terms(
         qdot: nv×1 SX of joint velocities [rad/s, m/s].
         mass_matrix: ``"crba"`` (composite rigid bodies, the default and the smaller
             expression) or ``"rnea"`` (nv Newton–Euler passes with q̇ = 0, q̈ = eₖ, no gravity).
+        gravity: the gravity vector [m/s²] instead of ``model.gravity`` (e.g. symbolic).
+        tool: (rotation, translation) of a further offset of the frame (e.g. symbolic).
 
     Raises:
         ValueError: an unsupported joint (named), a bad frame index or wrong sizes.
@@ -549,11 +555,8 @@ def symbolic_robot_terms(
 
     # n = RNEA(q, q̇, 0) + D q̇
     v, a = _velocities_accelerations(joints, kin, qd, [0.0] * nv)
-    gravity = model.gravity
-    a_gravity: Spatial = (
-        _vscale(_vec3(gravity.linear), -1.0),
-        _vscale(_vec3(gravity.angular), -1.0),
-    )
+    g = _vec3(model.gravity.linear) if gravity is None else gravity
+    a_gravity: Spatial = (_vscale(g, -1.0), _vscale(_vec3(model.gravity.angular), -1.0))
     tau = _rnea_torques(joints, kin, inertias, v, a, a_gravity)
     n_terms = [_add(tau[k], _mul(float(D[k]), qd[k])) for k in range(nv)]
 
@@ -561,8 +564,12 @@ def symbolic_robot_terms(
     frame = model.frames[frame_id]
     j = int(frame.parentJoint)
     Rj, pj = kin.rotation[j], kin.position[j]
-    R_C = _matmul(Rj, _mat3(frame.placement.rotation, snap=True))
-    p_C = _vadd(_matvec(Rj, _vec3(frame.placement.translation)), pj)
+    R_f, p_f = _mat3(frame.placement.rotation, snap=True), _vec3(frame.placement.translation)
+    if tool is not None:
+        p_f = _vadd(p_f, _matvec(R_f, tool[1]))
+        R_f = _matmul(R_f, tool[0])
+    R_C = _matmul(Rj, R_f)
+    p_C = _vadd(_matvec(Rj, p_f), pj)
     columns: list[Spatial] = [_ZERO6] * nv
     for i in _support(joints, j):
         lin, ang = kin.S[i]
@@ -608,6 +615,52 @@ def symbolic_robot_function(
         list(SymbolicRobotTerms._fields),
         {"cse": cse},
     )
+
+
+def _rpy(r: ca.SX) -> Mat3:
+    """R = Rz(yaw) Ry(pitch) Rx(roll) of r = (roll, pitch, yaw) [rad], as Pinocchio's rpy."""
+    cr, sr, cp, sp, cy, sy = (ca.cos(r[0]), ca.sin(r[0]), ca.cos(r[1]), ca.sin(r[1]),
+                              ca.cos(r[2]), ca.sin(r[2]))
+    return ((cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr),
+            (sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr),
+            (-sp, cp * sr, cp * cr))
+
+
+def placement_size(nv: int) -> int:
+    """Entries of the placement input of :func:`placed_robot_function` for nv joints."""
+    return 12 + 2 * nv
+
+
+def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot_terms",
+                          cse: bool = True) -> ca.Function:
+    """(q, q̇, r) → (B, n, J, J̇q̇, position, rotation), the numbers of a task as inputs.
+
+    r = (base xyz [m], base rpy [rad], tool xyz [m], tool rpy [rad], damping D (nv)
+    [N·m·s/rad], armature (nv) [kg·m²]): the robot's base placement in W, the offset of the
+    contact frame from ``frame_id``, and the joint constants. ``model`` is the robot as its
+    URDF places it (base at the origin, no tool, no armature): its structure and inertias are
+    the only constants, so robots that differ in those numbers share one function (and its
+    compiled code). The terms are computed in the base frame, with gravity rotated into it,
+    then rotated and moved into W.
+    """
+    nv = int(model.nv)
+    if np.any(np.asarray(model.armature) != 0.0):
+        raise ValueError("the model's armature must be 0: it is an input here")
+    q, qdot = ca.SX.sym("q", int(model.nq)), ca.SX.sym("qdot", nv)
+    r = ca.SX.sym("placement", placement_size(nv))
+    R_b = _rpy(r[3:6])
+    g_W = _vec3(model.gravity.linear)
+    g_B: Vec3 = _matvec(_columns(R_b), g_W)  # R_bᵀ g: the rows of R_bᵀ are R_b's columns
+    tool = (_rpy(r[9:12]), (r[6], r[7], r[8]))
+    local = symbolic_robot_terms(model, frame_id, 0.0, q, qdot, gravity=g_B, tool=tool)
+    D, armature = r[12:12 + nv], r[12 + nv:12 + 2 * nv]
+    R = _sx_matrix(R_b)
+    R6 = ca.diagcat(R, R)
+    outputs = [local.B + ca.diag(armature), local.n + D * qdot, ca.mtimes(R6, local.J),
+               ca.mtimes(R6, local.Jdot_qdot), r[0:3] + ca.mtimes(R, local.position),
+               ca.mtimes(R, local.rotation)]
+    return ca.Function(name, [q, qdot, r], outputs, ["q", "qdot", "placement"],
+                       list(SymbolicRobotTerms._fields), {"cse": cse})
 
 
 # ----------------------------------------------------------------------------- C code generation

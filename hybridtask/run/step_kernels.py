@@ -28,7 +28,11 @@ from numpy.typing import ArrayLike, NDArray
 from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.coupled import ForwardDynamics
 from hybridtask.model.coupled_kernels import ControlKernelOutput, CoupledKernels
-from hybridtask.model.robot_terms import compiled_function, symbolic_robot_function
+from hybridtask.model.robot_terms import (
+    compiled_function,
+    placed_robot_function,
+    placement_size,
+)
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.integration import State, Work
 
@@ -84,28 +88,37 @@ class SampleKernels:
         n, e, k, d = robot.n, env.e, env.k, env.d
         self.n, self.e, self.k, self.d = n, e, k, d
         self.coupled = CoupledKernels(env, n, motion_mask, objective)
-        rob = symbolic_robot_function(robot.model, robot.frame_id, robot.damping)
+        rob = placed_robot_function(robot.unplaced_model, robot.parent_frame_id)
         sym = env.symbolic_terms()
-        p = env.p_symbol  # the task's parameters: an input, never constants in the code
-        self._p = env.p_values
+        # The task's numbers are inputs, never constants in the code: the environment's
+        # parameters p, the robot's base, tool, damping and armature r.
+        p, r = env.p_symbol, ca.SX.sym("placement", placement_size(n))
+        self._numbers = ca.vertcat(p, r)
+        self._p = np.concatenate((env.p_values, robot.placement))
         env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol, p],
                              [sym.T, sym.position, sym.rotation])
         control_fn = self.coupled._control.function
         forward_fn = self.coupled._forward.function
-        D = ca.DM(np.asarray(robot.damping, dtype=float))
+        D = r[12:12 + n]  # the joints' viscous damping (placed_robot_function's layout)
 
         def robot_in(q: ca.SX, qd: ca.SX, s: ca.SX, sd: ca.SX) -> list[ca.SX]:
-            B, nv, J, Jdq, _, _ = rob(q, qd)
+            B, nv, J, Jdq, _, _ = rob(q, qd, r)
             return [ca.vec(B), nv, ca.vec(J), Jdq, s, sd]
+
+        def pose(q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+            """J and the pose (position, rotation) of C at q."""
+            _, _, J, _, position, rotation = rob(q, ca.SX.zeros(n), r)
+            return J, position, rotation
 
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
         # -- the hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks
         if with_control:
-            self._build_control(rob, control_fn, robot_in, q, qd, s, sd, p, compile_c)
-        self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, p, compile_c)
+            self._build_control(pose, control_fn, robot_in, q, qd, s, sd, p, compile_c)
+        self._build_step(pose, env_fn, forward_fn, robot_in, D, q, qd, s, sd, p, compile_c)
 
-    def _build_control(self, rob: ca.Function, control_fn: ca.Function,
+    def _build_control(self, pose: Callable[[ca.SX], tuple[ca.SX, ca.SX, ca.SX]],
+                       control_fn: ca.Function,
                        robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
                        sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
         n, e, d = self.n, self.e, self.d
@@ -113,17 +126,18 @@ class SampleKernels:
                  ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
                  ca.SX.sym("qdd_ref", n)]
         ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra, p))
-        _, _, J0, _, p0, R0 = rob(q, qd)
+        J0, p0, R0 = pose(q)
         outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
-        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, p)],
+        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, self._numbers)],
                          [ca.densify(ca.vertcat(*outs))], {"cse": True})
         self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
 
-    def _build_step(self, rob: ca.Function, env_fn: ca.Function, forward_fn: ca.Function,
-                    robot_in: Callable[..., list[ca.SX]], D: ca.DM, q: ca.SX, qd: ca.SX,
+    def _build_step(self, pose: Callable[[ca.SX], tuple[ca.SX, ca.SX, ca.SX]],
+                    env_fn: ca.Function, forward_fn: ca.Function,
+                    robot_in: Callable[..., list[ca.SX]], D: ca.SX, q: ca.SX, qd: ca.SX,
                     s: ca.SX, sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
         """One RK4 step with u held, its work terms, the coupling restored."""
         n, e, k = self.n, self.e, self.k
@@ -150,16 +164,16 @@ class SampleKernels:
         sd_new = sd + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
         work = h / 6 * (p1 + 2 * p2 + 2 * p3 + p4)
         # restore k(q) = Γ(s): one Gauss–Newton step on the world-frame pose error
-        _, _, J_new, _, p_k, R_k = rob(q_new, qd_new)
+        J_new, p_k, R_k = pose(q_new)
         T_new, p_G, R_G = env_fn(s_new, sd_new, p)
         error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
         q_p = q_new + _least_norm(J_new, error)
-        _, _, J_p, _, _, _ = rob(q_p, qd_new)
+        J_p, _, _ = pose(q_p)
         qd_p = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new) - ca.mtimes(J_p, qd_new))
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
         outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
-        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, p)],
+        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, self._numbers)],
                          [ca.densify(ca.vertcat(*outs))],
                          {"cse": True})
         self._step = _Call(compiled_function(fn) if compile_c else fn, self._step_sizes)
