@@ -50,7 +50,7 @@ def test_fused_kernels_equal_the_reference_path(name: str, compile_c: bool) -> N
             _close(a, b, 1e-10)
         _close(at["J"], robot.jacobian(q), 1e-12)
         u = reference.u
-        step = zoh_step(evaluate, x, u, 1e-3, method="rk4")
+        step = zoh_step(evaluate, x, u, 1e-3)
         expected = project(system, step.state)
         out = fused.step(x, u, 1e-3)
         for a, b in zip(out.state, expected, strict=True):

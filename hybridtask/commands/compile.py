@@ -132,7 +132,7 @@ def _posture(task: Task, q0: Array) -> Array:
     return np.asarray(posture, dtype=float) if posture is not None else q0.copy()
 
 
-def compile_samples(system: ContactSystem, profiles: TaskProfiles, *, method: str = "rk4",
+def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
                     objective: str | None = None) -> Iterator[CompiledSample]:
     """The compiled trajectory, sample by sample (a generator: memory stays flat)."""
     task = system.task
@@ -326,7 +326,7 @@ class _CompileRun:
 
 
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
-                 rate: float | None = None, method: str = "rk4", objective: str | None = None,
+                 rate: float | None = None, objective: str | None = None,
                  force: bool = False, max_steps: int = MAX_STEPS,
                  progress: Progress | None = None) -> CompileResult:
     """Compile a task file into torques; write the MCAP log to ``output`` if given.
@@ -356,7 +356,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
-                for sample in compile_samples(system, profiles, method=method,
+                for sample in compile_samples(system, profiles,
                                               objective=objective):
                     run.add(sample)
                     if progress is not None:

@@ -295,7 +295,7 @@ class _Plant:
                 out = self.fused.step(x, u, hs)
                 x, step_work, coupling = out.state, out.work, out.drift
             else:
-                step = zoh_step(self.evaluate, x, u, hs, method="rk4")
+                step = zoh_step(self.evaluate, x, u, hs)
                 x, step_work = step.state, step.work
                 coupling = self.system.coupling_residual(robot.terms(x.q, x.qdot),
                                                          env.terms(x.s, x.sdot))

@@ -268,7 +268,6 @@ class RobotModel:
         "_data",
         "_effort",
         "_frame_id",
-        "_frame_name",
         "_joint_names",
         "_links",
         "_lower",
@@ -292,7 +291,6 @@ class RobotModel:
     _data: pin.Data
     _effort: NDArray[np.float64]
     _frame_id: int
-    _frame_name: str
     _joint_names: tuple[str, ...]
     _lower: NDArray[np.float64]
     _model: pin.Model
@@ -528,7 +526,6 @@ class RobotModel:
         self._n = n
         self._joint_names = joint_names
         self._frame_id = frame_id
-        self._frame_name = frame
         self._tool = tool_se3
         self._base = base_se3
         unplaced.armature = np.zeros(n)
@@ -619,11 +616,6 @@ class RobotModel:
     def frame_id(self) -> int:
         """Pinocchio frame index of the contact frame C."""
         return self._frame_id
-
-    @property
-    def frame_name(self) -> str:
-        """Name of the URDF frame C is attached to."""
-        return self._frame_name
 
     @property
     def tool(self) -> pin.SE3:
@@ -718,13 +710,6 @@ class RobotModel:
             raise ValueError(f"v must have shape (6,), got {v.shape}")
         qdot, *_ = np.linalg.lstsq(self.jacobian(q), v, rcond=None)
         return np.asarray(qdot, dtype=np.float64)
-
-    def link_placements(self, q: ArrayLike) -> dict[str, pin.SE3]:
-        """Placement in W of every link (body frame) and of C, by name, at q [rad, m]."""
-        q = self._vec(q, "q")
-        model, data = self._model, self._data
-        pin.framesForwardKinematics(model, data, q)
-        return {name: data.oMf[i].copy() for name, i in self._links}
 
     def link_poses(self, q: ArrayLike) -> list[tuple[str, list[float], list[float]]]:
         """(name, position [m], quaternion x, y, z, w) of every link and of C at q, for /tf."""

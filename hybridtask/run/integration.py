@@ -1,11 +1,11 @@
 """Integration of the coupled dynamics (26)–(29) with torques held, and drift control.
 
 A step holds u over [t, t + h] (zero-order hold, as a controller applies it) and integrates
-(q, q̇, s, ṡ) by Heun's method (2 evaluations) or classical RK4 (4). The work terms of the
-energy balance (docs/model.md#energy-balance) are integrated over the step with the
-method's own weights, so the balance closes to the integrator's order. Integration drifts off
-the coupling k(q) = Γ(s), Jq̇ = Tṡ (the paper says so after (29)); :func:`project` restores
-it, s being the master: q is moved (least norm) onto Γ(s), q̇ onto T ṡ.
+(q, q̇, s, ṡ) by classical RK4. The work terms of the energy balance
+(docs/model.md#energy-balance) are integrated over the step with the RK4 weights, so the
+balance closes to the integrator's order. Integration drifts off the coupling k(q) = Γ(s),
+Jq̇ = Tṡ (the paper says so after (29)); :func:`project` restores it, s being the master: q
+is moved (least norm) onto Γ(s), q̇ onto T ṡ.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import ContactSystem
 
 __all__ = [
-    "METHODS",
     "Evaluator",
     "State",
     "Step",
@@ -34,8 +33,7 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-METHODS = ("heun", "rk4")
-_WEIGHTS = {"heun": (0.5, 0.5), "rk4": (1 / 6, 1 / 3, 1 / 3, 1 / 6)}
+_WEIGHTS = (1 / 6, 1 / 3, 1 / 3, 1 / 6)  # classical RK4
 
 
 class State(NamedTuple):
@@ -96,19 +94,9 @@ def _advance(x: State, h: float, f: ForwardDynamics, v: State) -> State:
     return State(x.q + h * v.qdot, x.qdot + h * f.qddot, x.s + h * v.sdot, x.sdot + h * f.sddot)
 
 
-def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float, *, method: str = "rk4",
-             first: tuple[ForwardDynamics, Power] | None = None) -> Step:
-    """Integrate one step of length h [s] with u [N·m] held; ``first``: the stage at x."""
-    if method not in _WEIGHTS:
-        raise ValueError(f"unknown method {method!r}; expected one of {METHODS}")
-    f1, p1 = first if first is not None else evaluate(x, u)
-    if method == "heun":  # the weighted sums below, written out (this is compile's hot path)
-        x2 = _advance(x, h, f1, x)
-        f2, p2 = evaluate(x2, u)
-        hh = 0.5 * h
-        new = State(x.q + hh * (x.qdot + x2.qdot), x.qdot + hh * (f1.qddot + f2.qddot),
-                    x.s + hh * (x.sdot + x2.sdot), x.sdot + hh * (f1.sddot + f2.sddot))
-        return Step(new, f1, Work(*(hh * (a + b) for a, b in zip(p1, p2, strict=True))))
+def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float) -> Step:
+    """Integrate one classical RK4 step of length h [s] with u [N·m] held."""
+    f1, p1 = evaluate(x, u)
     x2 = _advance(x, h / 2, f1, x)
     f2, p2 = evaluate(x2, u)
     x3 = _advance(x, h / 2, f2, x2)
@@ -116,7 +104,7 @@ def zoh_step(evaluate: Evaluator, x: State, u: Array, h: float, *, method: str =
     x4 = _advance(x, h, f3, x3)
     f4, p4 = evaluate(x4, u)
     stages = [(x, f1, p1), (x2, f2, p2), (x3, f3, p3), (x4, f4, p4)]
-    w = _WEIGHTS[method]
+    w = _WEIGHTS
     new = State(
         x.q + h * sum(wi * xs.qdot for wi, (xs, _, _) in zip(w, stages, strict=True)),
         x.qdot + h * sum(wi * fs.qddot for wi, (_, fs, _) in zip(w, stages, strict=True)),
