@@ -268,6 +268,7 @@ class RobotModel:
         "_data",
         "_effort",
         "_frame_id",
+        "_frame_name",
         "_joint_names",
         "_links",
         "_lower",
@@ -291,6 +292,7 @@ class RobotModel:
     _data: pin.Data
     _effort: NDArray[np.float64]
     _frame_id: int
+    _frame_name: str
     _joint_names: tuple[str, ...]
     _lower: NDArray[np.float64]
     _model: pin.Model
@@ -526,6 +528,7 @@ class RobotModel:
         self._n = n
         self._joint_names = joint_names
         self._frame_id = frame_id
+        self._frame_name = frame
         self._tool = tool_se3
         self._base = base_se3
         unplaced.armature = np.zeros(n)
