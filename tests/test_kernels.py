@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from conftest import load_builtin
 from helpers import consistent_state
+from law_oracle import Gains, HybridInverseDynamics
 
-from hybridtask.control.hybrid_law import Gains, HybridInverseDynamics
 from hybridtask.model.coupled import forward_dynamics
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import build_system
@@ -52,10 +52,9 @@ def test_kernels_equal_numpy(name: str, objective: str) -> None:
                               np.where(profiles.motion_mask, np.nan, rng.normal(size=env.d)),
                               rng.normal(size=env.e))
         numpy_out = law(q, qd, s, sd, terms, ref)
-        qdd_ref = 25.0 * (posture - q) - 10.0 * qd if objective == "posture" else np.zeros(
-            robot.n)
+        inputs = np.concatenate((posture, [25.0, 10.0]))[:kernels.objective.input_size(robot.n)]
         ctl = kernels.control(terms.robot, s, sd, ref.s, ref.sdot, ref.sddot_hold, 400.0, 40.0,
-                              np.nan_to_num(ref.lambda_A_profile), ref.lambda_R, qdd_ref)
+                              np.nan_to_num(ref.lambda_A_profile), ref.lambda_R, q, qd, inputs)
         assert _rel(ctl.rhs, numpy_out.rhs) <= 1e-10
         assert _rel(ctl.lambda_A, numpy_out.lambda_A) <= 1e-10
         assert _rel(ctl.sddot, numpy_out.sddot) <= 1e-10

@@ -43,9 +43,10 @@ def test_fused_kernels_equal_the_reference_path(name: str, compile_c: bool) -> N
             q, qd, s, sd = init.q, init.qdot, init.s, init.sdot
         x = State(q, qd, s, sd)
         args = (s + 0.01, sd + 0.02, rng.normal(size=env.e), 2500.0, 100.0,
-                rng.normal(size=env.d), rng.normal(size=6 - env.e), rng.normal(size=robot.n))
-        reference = fused.coupled.control(robot.terms(q, qd), s, sd, *args)
-        ctl, at = fused.control(x, *args)
+                rng.normal(size=env.d), rng.normal(size=6 - env.e))
+        inputs = rng.normal(size=fused.coupled.objective.input_size(robot.n))
+        reference = fused.coupled.control(robot.terms(q, qd), s, sd, *args, q, qd, inputs)
+        ctl, at = fused.control(x, *args, inputs)
         for a, b in zip(ctl, reference, strict=True):
             _close(a, b, 1e-10)
         _close(at["J"], robot.jacobian(q), 1e-12)

@@ -2,7 +2,7 @@
 (docs/model.md#the-two-loops-compile-and-simulate).
 
 Compile is the ideal closed loop on the task's own model: at each sample the hybrid law
-(:mod:`hybridtask.control.hybrid_law`) computes u from the reference and the state, u is held
+(:mod:`hybridtask.run.step_kernels`) computes u from the reference and the state, u is held
 over the sample while the coupled dynamics are integrated, and the coupling k(q) = Γ(s),
 Jq̇ = Tṡ is restored. Every sample is checked and streamed to the MCAP log, so memory does
 not grow with the task's duration.
@@ -23,7 +23,6 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
-from hybridtask.control.hybrid_law import ControlOutput
 from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
 from hybridtask.errors import HybridTaskError
 from hybridtask.log import McapLogWriter
@@ -70,6 +69,18 @@ class CompileStoppedError(HybridTaskError):
     def __init__(self, t: float, checks: dict[str, float], reason: str) -> None:
         self.t, self.checks, self.reason = t, checks, reason
         super().__init__(f"compile stopped at t = {t:.4g} s: {reason}")
+
+
+class ControlOutput(NamedTuple):
+    """What the law commands at one sample."""
+
+    u: Array  # joint torques [N·m]
+    lambda_A: Array  # commanded active force components (profile or (36))
+    lambda_R: Array
+    sddot: Array  # commanded (s̈_K, s̈_D)
+    rhs: Array  # Q [λ_A; λ_R; s̈_K] − m
+    F: Array  # commanded wrench Y_A λ_A + Y_R λ_R
+    solution: TorqueSolution
 
 
 class CompiledSample(NamedTuple):
@@ -127,11 +138,6 @@ class CompileResult:
         }
 
 
-def _posture(task: Task, q0: Array) -> Array:
-    posture = task.task.redundancy.posture
-    return np.asarray(posture, dtype=float) if posture is not None else q0.copy()
-
-
 def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
                     objective: str | None = None) -> Iterator[CompiledSample]:
     """The compiled trajectory, sample by sample (a generator: memory stays flat)."""
@@ -143,7 +149,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
     objective = objective or red.objective
     kernels = SampleKernels(system, profiles.motion_mask, objective)
     qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
-    posture = _posture(task, init.q)
+    objective_inputs = kernels.coupled.objective.inputs(red, init.q)
     constraints = ContactConstraints(task.checks.constraints, env_model)
     kp, kd = task.task.kp, task.task.kd
     h = 1.0 / profiles.rate
@@ -156,13 +162,10 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
     # from the commanded one (the dynamics move under constant torque) by δ ≈ ȧ h / 2; the
     # loop measures δ on its own model and feeds it forward at the next sample.
     bias = np.zeros(env_model.e)
-    zeros_n = np.zeros(robot.n)
     for i, ref in enumerate(reference_trajectory(profiles, env_model, forces=False)):
-        qdd_ref = (red.posture_kp * (posture - x.q) - red.posture_kd * x.qdot
-                   if objective == "posture" else zeros_n)
         lam_profile = np.where(profiles.motion_mask, 0.0, ref.lambda_A_profile)
         ctl, at = kernels.control(x, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
-                                  lam_profile, ref.lambda_R, qdd_ref)
+                                  lam_profile, ref.lambda_R, objective_inputs)
         env = env_model.terms(x.s, x.sdot)
         finite_Q = bool(np.all(np.isfinite(ctl.Q)))
         J = at["J"]
@@ -212,13 +215,8 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
 
 
 def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
-    """The closed form where it is within the limits (it is then the QP's optimum), else OSQP."""
-    u = ctl.u
-    slack = 1e-12 * np.maximum(np.abs(qp.u_min), np.abs(qp.u_max))
-    if np.all((u >= qp.u_min - slack) & (u <= qp.u_max + slack)):
-        residual = float(np.linalg.norm(ctl.A @ u - ctl.rhs))
-        return TorqueSolution(u, "solved_closed_form", True, residual, 0.0, (), 0, u)
-    return qp.solve(ctl.A, ctl.rhs, ctl.W, ctl.u_ref)
+    """The law's torques: its closed form within the limits, else the QP's (OSQP)."""
+    return qp.solve_within_limits(ctl.u, ctl.A, ctl.rhs, ctl.W, ctl.u_ref)
 
 
 def _conditioning(J: Array, Q: Array, Y_R: Array) -> dict[str, float]:

@@ -232,10 +232,8 @@ class _HybridController:
         self.driven = np.concatenate((~profiles.motion_mask,
                                       np.ones(6 - nominal.environment.e, dtype=bool)))
         self.integral = np.zeros(len(self.driven))
-        red = task.task.redundancy
-        self.red = red
-        self.posture = (np.asarray(red.posture, dtype=float) if red.posture is not None
-                        else nominal.require_initial_state().q)
+        self.objective_inputs = self.kernels.objective.inputs(
+            task.task.redundancy, nominal.require_initial_state().q)
 
     def __call__(self, x: State, ref: ReferenceSample, lam_meas: Array, h: float) -> Array:
         robot, fb = self.nominal.robot, self.fb
@@ -245,10 +243,9 @@ class _HybridController:
         self.integral += error * h
         lam_cmd = lam_des + fb.kp_force * error + fb.ki_force * self.integral
         rt = robot.terms(x.q, x.qdot)
-        qdd_ref = (self.red.posture_kp * (self.posture - x.q) - self.red.posture_kd * x.qdot
-                   if self.red.objective == "posture" else np.zeros(robot.n))
         ctl = self.kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold, fb.kp,
-                                   fb.kd, lam_cmd[:d], lam_cmd[d:], qdd_ref)
+                                   fb.kd, lam_cmd[:d], lam_cmd[d:], x.q, x.qdot,
+                                   self.objective_inputs)
         return solve_torques(self.qp, ctl).u
 
 

@@ -191,6 +191,17 @@ class TorqueQP:
         """What OSQP is given: ``"full"`` or ``"nullspace"``."""
         return self._formulation
 
+    def solve_within_limits(self, u: ArrayLike, A: ArrayLike, b: ArrayLike, W: ArrayLike,
+                            u_ref: ArrayLike) -> TorqueSolution:
+        """``u``, the closed-form optimum without bounds, where it is within the limits (it
+        is then the QP's optimum too); else the QP's solution."""
+        u = np.asarray(u, dtype=np.float64)
+        slack = 1e-12 * np.maximum(np.abs(self.u_min), np.abs(self.u_max))
+        if np.all((u >= self.u_min - slack) & (u <= self.u_max + slack)):
+            residual = float(np.linalg.norm(np.asarray(A) @ u - np.asarray(b)))
+            return TorqueSolution(u, "solved_closed_form", True, residual, 0.0, (), 0, u)
+        return self.solve(A, b, W, u_ref)
+
     def solve(self, A: ArrayLike, b: ArrayLike, W: ArrayLike, u_ref: ArrayLike) -> TorqueSolution:
         """The torques u [N·m] minimizing ½(u − u_ref)ᵀW(u − u_ref) with A u = b in the limits.
 

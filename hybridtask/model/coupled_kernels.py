@@ -1,6 +1,6 @@
 """Compiled kernels of the coupled model: one CasADi function call per evaluation.
 
-:mod:`hybridtask.model.coupled` and :mod:`hybridtask.control.hybrid_law` are the readable reference
+:mod:`hybridtask.model.coupled` (and ``tests/law_oracle.py`` for the law) are the readable
 implementation in numpy; evaluated per sample they cost ~80 µs in small-array overheads.
 Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
 side of (33), the closed-form weighted least-norm torques
@@ -17,6 +17,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.control.objectives import RobotState, objective_named
 from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.coupled import ForwardDynamics
 from hybridtask.model.environment import EnvironmentModel
@@ -75,13 +76,13 @@ class CoupledKernels:
         env: the environment model (its symbolic terms are reused).
         n: number of robot joints.
         motion_mask: per dynamic coordinate, True where driven by motion.
-        objective: ``min_torque``, ``min_acceleration`` or ``posture``
-            (docs/model.md#redundancy-the-torque-qp).
+        objective: the name of a redundancy objective (:data:`OBJECTIVES`).
     """
 
     def __init__(self, env: EnvironmentModel, n: int, motion_mask: ArrayLike,
                  objective: str) -> None:
         self.env, self.n = env, n
+        self.objective = objective_named(objective)
         k, d, e = env.k, env.d, env.e
         self.motion_mask = np.asarray(motion_mask, dtype=bool)
         sym = env.symbolic_terms()
@@ -127,26 +128,23 @@ class CoupledKernels:
             "sdd_ref", e)
         gains = ca.SX.sym("gains", 2)  # kp, kd
         lam_A_in, lam_R_in = ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e)
-        qdd_ref = ca.SX.sym("qdd_ref", n)  # posture objective's joint acceleration reference
+        q, qdot = ca.SX.sym("q", n), ca.SX.sym("qdot", n)
+        w = ca.SX.sym("objective_inputs", self.objective.input_size(n))
         sdd_cmd = sdd_ref + gains[1] * (sd_ref - sd) + gains[0] * (s_ref - s)
         sdd_K = _rows(sdd_cmd, range(k))
         lam_A, sdd_D = self._mix(T_D, Y_A, B_E, n_E, _rows(sdd_cmd, range(k, e)), lam_A_in)
         sdd_cmd = ca.vertcat(sdd_K, sdd_D)
         F = ca.mtimes(Y_A, lam_A) + ca.mtimes(Y_R, lam_R_in)
-        BinvJt, _, _, Linv, m, Q, _ = coupled(ca.SX(n, 0))
+        BinvJt, _, _, _, m, Q, _ = coupled(ca.SX(n, 0))
         rhs = ca.mtimes(Q, ca.vertcat(lam_A, lam_R_in, sdd_K)) - m
         A = BinvJt.T
-        if objective == "min_torque":
-            W, u_ref = ca.SX.eye(n), ca.SX.zeros(n)
-            u_cf = ca.mtimes(A.T, ca.solve(ca.mtimes(A, A.T), rhs))
-        else:  # W = B⁻¹: then W⁻¹Aᵀ = Jᵀ and A W⁻¹ Aᵀ = Λ⁻¹
-            W = ca.solve(B, ca.SX.eye(n))
-            W = 0.5 * (W + W.T)
-            u_ref = ca.mtimes(B, qdd_ref) + nv + ca.mtimes(J.T, F)
-            u_cf = u_ref + ca.mtimes(J.T, ca.solve(Linv, rhs - ca.mtimes(A, u_ref)))
+        W, W_inv, u_ref = self.objective.cost(RobotState(q, qdot, B, nv, J, F), w)
+        # The weighted least-norm u of A u = rhs: u_ref + W⁻¹Aᵀ (A W⁻¹Aᵀ)⁻¹ (rhs − A u_ref).
+        X = ca.mtimes(W_inv, A.T)
+        u_cf = u_ref + ca.mtimes(X, ca.solve(ca.mtimes(A, X), rhs - ca.mtimes(A, u_ref)))
         self._control = _Kernel(
-            "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, qdd_ref,
-                           p],
+            "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, q, qdot,
+                           w, p],
             [u_cf, A, rhs, W, u_ref, lam_A, lam_R_in, sdd_cmd, F, Q])
 
     def _mix(self, T_D: ca.SX, Y_A: ca.SX, B_E: ca.SX, n_E: ca.SX, sdd_D: ca.SX,
@@ -181,9 +179,10 @@ class CoupledKernels:
 
     def control(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, s_ref: ArrayLike,
                 sdot_ref: ArrayLike, sddot_ref: ArrayLike, kp: float, kd: float,
-                lambda_A: ArrayLike, lambda_R: ArrayLike, qddot_ref: ArrayLike
-                ) -> ControlKernelOutput:
-        """The hybrid law (33)/(39) with the closed-form right inverse of J B⁻¹."""
+                lambda_A: ArrayLike, lambda_R: ArrayLike, q: ArrayLike, qdot: ArrayLike,
+                objective_inputs: ArrayLike) -> ControlKernelOutput:
+        """The hybrid law (33)/(39) with the closed-form right inverse of J B⁻¹ at (q, q̇)."""
         out = self._control(rt.B, rt.n, rt.J, rt.Jdot_qdot, s, sdot, s_ref, sdot_ref, sddot_ref,
-                            (kp, kd), lambda_A, lambda_R, qddot_ref, self.env.p_values)
+                            (kp, kd), lambda_A, lambda_R, q, qdot, objective_inputs,
+                            self.env.p_values)
         return ControlKernelOutput(*out)

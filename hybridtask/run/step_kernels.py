@@ -123,15 +123,16 @@ class SampleKernels:
                        sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
         n, e, d = self.n, self.e, self.d
         extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
-                 ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
-                 ca.SX.sym("qdd_ref", n)]
-        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra, p))
+                 ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e)]
+        w = ca.SX.sym("objective_inputs", self.coupled.objective.input_size(n))
+        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra, q, qd, w, p))
         J0, p0, R0 = pose(q)
         outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
-        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, self._numbers)],
+        fn = ca.Function("hybrid_law_sample",
+                         [ca.vertcat(q, qd, s, sd, *extra, w, self._numbers)],
                          [ca.densify(ca.vertcat(*outs))], {"cse": True})
         self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
 
@@ -180,10 +181,10 @@ class SampleKernels:
 
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
-                qddot_ref: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
+                objective_inputs: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
         """The hybrid law at x; also J and k(q) there (for the checks)."""
         ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref, sddot_ref,
-                                     np.array([kp, kd]), lambda_A, lambda_R, qddot_ref,
+                                     np.array([kp, kd]), lambda_A, lambda_R, objective_inputs,
                                      self._p)
         parts, j = [], 0
         for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):

@@ -1,18 +1,11 @@
-"""The hybrid inverse-dynamics law: force mode (33), motion mode (39) and their mix
-(docs/model.md#the-hybrid-law).
+"""A readable numpy implementation of the hybrid law (33)/(39) and its objectives: a test
+oracle, written independently of the package's compiled law (hybridtask.model.coupled_kernels,
+hybridtask.control.objectives), which tests/test_kernels.py compares with it.
 
 At a state, the desired kinematic and motion-driven dynamic accelerations get a PD on the
 state error; force-driven active components and the reaction components take their
-profiles (plus an optional correction, e.g. a PI on measured force errors in simulate).
-The environment's dynamics (14b) completes (λ_A, s̈_D), and u solves
-
-    J B⁻¹ u = Q [λ_A; λ_R; s̈_K] − m            (33), which equals (39) on the same data,
-
-through the QP of :mod:`hybridtask.control.torque_qp` that resolves (J B⁻¹)*.
-
-This is the readable reference implementation (numpy); compile and simulate evaluate the
-same law compiled (:mod:`hybridtask.model.coupled_kernels`, :mod:`hybridtask.run.step_kernels`), and
-``tests/test_kernels.py`` asserts they agree.
+profiles. The environment's dynamics (14b) completes (λ_A, s̈_D), and u solves
+J B⁻¹ u = Q [λ_A; λ_R; s̈_K] − m (33) through the package's torque QP.
 """
 
 from __future__ import annotations
@@ -26,8 +19,6 @@ from numpy.typing import NDArray
 from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
 from hybridtask.model.system import ContactSystem, SystemTerms
 from hybridtask.run.reference import ReferenceSample, solve_environment_mix
-
-__all__ = ["OBJECTIVES", "ControlOutput", "Gains", "HybridInverseDynamics"]
 
 Array = NDArray[np.float64]
 OBJECTIVES = ("min_acceleration", "min_torque", "posture")
