@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import subprocess
 import timeit
@@ -11,9 +12,11 @@ import tracemalloc
 from pathlib import Path
 from typing import Any
 
-import jsonschema
 import numpy as np
 import pytest
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from mcap.reader import make_reader
 
 from hybridtask.errors import NumericalError, TaskFileError, UnknownNameError
 from hybridtask.log import (
@@ -24,6 +27,7 @@ from hybridtask.log import (
     summarize_log,
 )
 
+NS = 1_000_000_000
 JOINTS = [f"joint{i}" for i in range(1, 7)]
 COORDS = ["theta", "phi"]
 ACTIVE = ["f_n", "m_x", "m_y"]
@@ -92,7 +96,9 @@ def test_round_trip(log500: Path) -> None:
     assert log.topics == dict.fromkeys(SCHEMA_NAMES, 500)
     assert log.schema_names["/joint_states"] == "foxglove.JointStates"
     assert log.schema_names["/tf"] == "foxglove.FrameTransforms"
-    assert log.library.startswith("hybridtask ") and "; mcap " in log.library
+    assert log.library.startswith("foxglove-sdk-python/")  # the MCAP header: the SDK's
+    assert log.metadata["hybridtask.summary"]["library"].startswith("hybridtask ")
+    assert "; foxglove-sdk " in log.metadata["hybridtask.summary"]["library"]
     assert log.attachments == {"task.yaml": TASK, "robot.urdf": URDF}
     assert log.media_types == {"task.yaml": "application/yaml", "robot.urdf": "application/xml"}
     assert log.summary == SUMMARY
@@ -105,44 +111,83 @@ def test_round_trip(log500: Path) -> None:
     assert log.start_time == 0 and log.end_time == round(499 / 1000 * 1e9)
 
 
-def test_every_message_matches_its_schema_and_time(log500: Path) -> None:
+def _raw_messages(path: Path) -> dict[str, list[tuple[int, int, bytes]]]:
+    """topic -> (log_time, publish_time, data) of its messages, read by the mcap library."""
+    out: dict[str, list[tuple[int, int, bytes]]] = {}
+    with path.open("rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append(
+                (message.log_time, message.publish_time, bytes(message.data)))
+    return out
+
+
+def test_foxglove_topics_decode_with_the_official_schemas(log500: Path) -> None:
+    raw = _raw_messages(log500)
+    times = [round(i / 1000 * 1e9) for i in range(500)]
+    for topic, messages in raw.items():
+        assert [m[0] for m in messages] == times, topic
+        assert [m[1] for m in messages] == times, topic  # publish_time = log_time
+    for i, (log_time, _, data) in enumerate(raw["/joint_states"]):
+        js = JointStates.FromString(data)
+        assert js.timestamp.seconds * NS + js.timestamp.nanos == log_time
+        assert [j.name for j in js.joints] == JOINTS
+        ref = _sample(i)
+        assert [j.effort for j in js.joints] == ref["u"].tolist()
+        assert [j.acceleration for j in js.joints] == ref["qddot"].tolist()
+    for i, (log_time, _, data) in enumerate(raw["/tf"]):
+        tf = FrameTransforms.FromString(data)
+        assert [t.timestamp.seconds * NS + t.timestamp.nanos for t in tf.transforms] == [
+            log_time] * len(FRAMES)
+        frames = _sample(i)["frames"]
+        assert [t.child_frame_id for t in tf.transforms] == FRAMES
+        assert [t.parent_frame_id for t in tf.transforms] == [frames[f][2] for f in FRAMES]
+        last = tf.transforms[-1]
+        assert [last.translation.x, last.translation.y, last.translation.z] == frames[
+            "knob"][0].tolist()
+        assert [last.rotation.x, last.rotation.y, last.rotation.z, last.rotation.w] == frames[
+            "knob"][1].tolist()
+
+
+def test_every_message_has_the_sample_time(log500: Path) -> None:
     log = read_log(log500)
     for topic in SCHEMA_NAMES:
-        schema = log.schemas[topic]
-        jsonschema.Draft202012Validator.check_schema(schema)
-        validator = jsonschema.Draft202012Validator(schema)
         times = []
         for log_time, msg in log.messages(topic):
-            validator.validate(msg)
             times.append(log_time)
             stamps = [tr["timestamp"] for tr in msg["transforms"]] if topic == "/tf" else [
                 msg["timestamp"]]
             for stamp in stamps:
-                assert stamp["sec"] * 1_000_000_000 + stamp["nsec"] == log_time
+                assert stamp["sec"] * NS + stamp["nsec"] == log_time
         assert times == [round(i / 1000 * 1e9) for i in range(500)]
 
 
 def test_schemas_name_every_field(log500: Path) -> None:
-    log = read_log(log500)
-    env = log.schemas["/environment/state"]["properties"]
-    assert list(env["s"]["properties"]) == COORDS and env["s"]["required"] == COORDS
-    lam = log.schemas["/contact/lambda"]["properties"]
-    assert lam["active"]["required"] == ACTIVE and lam["reaction"]["required"] == REACTION
-    assert log.schemas["/checks"]["properties"]["values"]["required"] == CHECKS
-    desired = log.schemas["/task/desired"]["properties"]["values"]["required"]
-    assert desired == ["s_D", "s_D_dot", "f_t"]
-    joint = log.schemas["/joint_states"]["properties"]["joints"]["items"]
-    assert joint["required"] == ["name", "position", "velocity", "acceleration", "effort"]
+    fields = read_log(log500).fields
+    assert fields["/environment/state"] == [
+        "timestamp.sec", "timestamp.nsec", *(f"{f}.{c}" for f in ("s", "s_dot", "s_ddot")
+                                             for c in COORDS)]
+    assert fields["/contact/lambda"][2:] == [f"active.{n}" for n in ACTIVE] + [
+        f"reaction.{n}" for n in REACTION]
+    # check names map to [A-Za-z0-9_] field names: residual.dynamics -> residual_dynamics
+    assert fields["/checks"][2:] == ["values.consistency", "values.residual_dynamics",
+                                     "values.sigma_min"]
+    assert fields["/task/desired"][2:] == ["values.s_D", "values.s_D_dot", "values.f_t"]
+    assert fields["/joint_states"][2:] == [
+        "joints.name", "joints.position", "joints.velocity", "joints.acceleration",
+        "joints.effort"]
+    assert fields["/contact/wrench"][2:] == ["frame_id"] + [
+        f"wrench.{p}.{a}" for p in ("force", "torque") for a in "xyz"]
+    for topic_fields in fields.values():
+        assert all(re.fullmatch(r"[A-Za-z0-9_]+", part) for f in topic_fields
+                   for part in f.split("."))
 
-    def leaves_typed(node: dict[str, Any]) -> None:
-        assert node["type"] in ("object", "array", "number", "integer", "string")
-        for child in node.get("properties", {}).values():
-            leaves_typed(child)
-        if node["type"] == "array":
-            leaves_typed(node["items"])
 
-    for schema in log.schemas.values():
-        leaves_typed(schema)
+def test_names_that_map_to_one_field_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"'a\.b' and 'a_b' are both logged as the field 'a_b'"):
+        McapLogWriter(tmp_path / "x.mcap", joint_names=JOINTS, coordinate_names=COORDS,
+                      active_names=ACTIVE, reaction_names=REACTION,
+                      check_names=["a.b", "a_b"], desired_names=["s_D"])
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_message_content(log500: Path) -> None:
@@ -233,7 +278,7 @@ def test_existing_file_replaced_on_success(tmp_path: Path) -> None:
         ("desired", {"s_D": 0.0, "s_D_dot": np.nan, "f_t": 1.0}, "/task/desired",
          "values.s_D_dot"),
         ("checks", {"consistency": 0.0, "residual.dynamics": math.nan, "sigma_min": 1.0},
-         "/checks", "values.residual.dynamics"),
+         "/checks", "values.residual_dynamics"),
     ],
 )
 def test_nan_is_never_written(

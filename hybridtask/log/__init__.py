@@ -30,8 +30,11 @@ and data-section CRCs. A NaN or inf is never written: it raises
 """
 
 from hybridtask.log.reader import LogContents, log_arrays, read_log, summarize_log
-from hybridtask.log.schemas import SCHEMA_NAMES, TOPICS, build_schemas
+from hybridtask.log.topics import TOPICS
 from hybridtask.log.writer import SUMMARY_METADATA, McapLogWriter, default_library
+
+# topic -> schema name, in the order channels are registered.
+SCHEMA_NAMES: dict[str, str] = {t.topic: t.schema for t in TOPICS}
 
 __all__ = [
     "SCHEMA_NAMES",
@@ -39,7 +42,6 @@ __all__ = [
     "TOPICS",
     "LogContents",
     "McapLogWriter",
-    "build_schemas",
     "default_library",
     "log_arrays",
     "read_log",

@@ -14,7 +14,7 @@ import json
 import mmap
 import os
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, Literal, cast
@@ -40,6 +40,7 @@ from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
 from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
 from hybridtask.inputs import open_input
+from hybridtask.log.decode import decoder, message_fields
 from hybridtask.log.writer import SUMMARY_METADATA
 
 __all__ = ["MAX_CHUNK_BYTES", "MAX_RECORD_BYTES", "LogContents", "log_arrays", "read_log",
@@ -123,7 +124,9 @@ class LogContents:
         media_types: attachment name -> media type.
         topics: topic -> number of messages.
         schema_names: topic -> schema name.
-        schemas: topic -> JSON schema of its messages.
+        schemas: topic -> JSON schema of its messages (topics with a ``jsonschema`` schema).
+        fields: topic -> the field paths of its messages (topics with a ``protobuf`` schema),
+            e.g. ``joints.effort`` or ``values.cond_Q``.
         start_time, end_time: first and last log_time [ns].
     """
 
@@ -136,6 +139,7 @@ class LogContents:
     topics: dict[str, int]
     schema_names: dict[str, str]
     schemas: dict[str, dict[str, Any]] = field(repr=False)
+    fields: dict[str, list[str]] = field(repr=False)
     start_time: int
     end_time: int
 
@@ -145,7 +149,11 @@ class LogContents:
         return (self.end_time - self.start_time) / _NS
 
     def messages(self, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
-        """``(log_time ns, decoded JSON)`` of every message on ``topic``, in file order.
+        """``(log_time ns, message as a dict)`` of every message on ``topic``, in file order.
+
+        JSON messages are decoded as they are; protobuf messages by their schema, every field
+        present, a ``google.protobuf.Timestamp`` as ``{"sec", "nsec"}`` (as in Foxglove's JSON
+        schemas).
 
         hybridtask writes its messages in log-time order; a file that does not is read as it is
         (checks such as ``simulate --torques`` report times that go backwards).
@@ -208,12 +216,15 @@ def _records(buf: mmap.mmap) -> Iterator[McapRecord]:
 def _iter_messages(path: Path, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
     try:
         with _mapped(path) as buf:
-            wanted: set[int] = set()
+            schemas: dict[int, Schema] = {}
+            decoders: dict[int, Callable[[bytes], Any]] = {}
             for record in _records(buf):
-                if isinstance(record, Channel) and record.topic == topic:
-                    wanted.add(record.id)
-                elif isinstance(record, Message) and record.channel_id in wanted:
-                    yield record.log_time, json.loads(record.data)
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel) and record.topic == topic:
+                    decoders[record.id] = decoder(record, schemas.get(record.schema_id))
+                elif isinstance(record, Message) and record.channel_id in decoders:
+                    yield record.log_time, decoders[record.channel_id](record.data)
                 elif isinstance(record, DataEnd):
                     return
     except HybridTaskError:
@@ -279,6 +290,7 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
     topics: dict[str, int] = {}
     schema_names: dict[str, str] = {}
     topic_schemas: dict[str, dict[str, Any]] = {}
+    topic_fields: dict[str, list[str]] = {}
     for cid, channel in sorted(channels.items()):
         topics[channel.topic] = counts.get(cid, 0)
         schema = schemas.get(channel.schema_id)
@@ -286,12 +298,14 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
             schema_names[channel.topic] = schema.name
             if schema.encoding == "jsonschema":
                 topic_schemas[channel.topic] = json.loads(schema.data)
+            elif schema.encoding == "protobuf":
+                topic_fields[channel.topic] = message_fields(schema)
     raw = metadata.get(SUMMARY_METADATA, {}).get("summary")
     summary = json.loads(raw) if raw else {}
     return LogContents(
         path=path, library=library, summary=summary, metadata=metadata,
         attachments=attachments, media_types=media_types, topics=topics,
-        schema_names=schema_names, schemas=topic_schemas,
+        schema_names=schema_names, schemas=topic_schemas, fields=topic_fields,
         start_time=start or 0, end_time=end or 0,
     )
 

@@ -1,194 +1,156 @@
-"""JSON schemas (``encoding: jsonschema``) of the MCAP topics, built from the task's names.
+"""Protobuf schemas of the MCAP topics: Foxglove's official ones, and ours built from names.
 
-Two schemas are Foxglove's well-known ones and keep their exact names so that Foxglove
-recognises them: ``foxglove.JointStates`` (``/joint_states``) and ``foxglove.FrameTransforms``
-(``/tf``). Their field layout follows Foxglove's published schemas (time as ``{sec, nsec}``,
-``translation`` a Vector3, ``rotation`` a quaternion ``{x, y, z, w}``); they are written here
-from that description, with every field we write required. The others are ours
-(``hybridtask.*``): each names every property with its type so Foxglove can offer every
-field for plotting.
+``foxglove.JointStates`` and ``foxglove.FrameTransforms`` are Foxglove's published schemas, taken
+from the ``foxglove-schemas-protobuf`` package (never copied here). The others are ours
+(``hybridtask.*``), one ``.proto`` file each, built from the task's names: each name becomes a
+``double`` field, so Foxglove offers every value for plotting by name. A topic's schema record
+holds a ``FileDescriptorSet`` of its file and every file it imports.
+
+Field names: Foxglove's message paths (and protobuf) take ``[A-Za-z0-9_]+`` field names, so a
+name is mapped by :func:`field_name`: every other character becomes ``_``, and a leading digit
+gets a ``_`` in front (``constraint.pushing`` -> ``constraint_pushing``, ``2nd`` -> ``_2nd``).
+Two names that map to the same field name are refused.
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
-from typing import Any
+
+from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
+from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
+from google.protobuf import descriptor_pb2, descriptor_pool
+from google.protobuf.descriptor import Descriptor, FileDescriptor
+from google.protobuf.timestamp_pb2 import Timestamp
 
 __all__ = [
-    "SCHEMA_NAMES",
-    "TOPICS",
-    "build_schemas",
-    "named_values_schema",
+    "FRAME_TRANSFORMS",
+    "JOINT_STATES",
+    "OwnSchemas",
+    "field_name",
+    "field_names",
+    "file_descriptor_set",
 ]
 
-# topic -> schema name, in the order channels are registered.
-SCHEMA_NAMES: dict[str, str] = {
-    "/joint_states": "foxglove.JointStates",
-    "/tf": "foxglove.FrameTransforms",
-    "/environment/state": "hybridtask.EnvironmentState",
-    "/contact/wrench": "hybridtask.ContactWrench",
-    "/contact/lambda": "hybridtask.ContactLambda",
-    "/task/desired": "hybridtask.TaskDesired",
-    "/checks": "hybridtask.Checks",
-}
-TOPICS: tuple[str, ...] = tuple(SCHEMA_NAMES)
+JOINT_STATES: Descriptor = JointStates.DESCRIPTOR
+FRAME_TRANSFORMS: Descriptor = FrameTransforms.DESCRIPTOR
 
-Schema = dict[str, Any]
+_NOT_FIELD_CHAR = re.compile(r"[^A-Za-z0-9_]")
+_TIMESTAMP = Timestamp.DESCRIPTOR.full_name
+_VECTOR3 = Vector3.DESCRIPTOR.full_name
 
 
-def _number(description: str) -> Schema:
-    return {"type": "number", "description": description}
+def field_name(name: str) -> str:
+    """The protobuf field name of a name: ``[A-Za-z0-9_]`` kept, anything else -> ``_``."""
+    out = _NOT_FIELD_CHAR.sub("_", name)
+    return f"_{out}" if out[:1].isdigit() else out
 
 
-def _object(
-    properties: dict[str, Schema], *, title: str | None = None, description: str = ""
-) -> Schema:
-    """A closed object: every property listed and required, nothing else allowed."""
-    out: Schema = {}
-    if title is not None:
-        out["title"] = title
-    if description:
-        out["description"] = description
-    out["type"] = "object"
-    out["properties"] = properties
-    out["required"] = list(properties)
-    out["additionalProperties"] = False
+def field_names(names: Sequence[str], what: str) -> tuple[str, ...]:
+    """:func:`field_name` of each name; two names mapping to one field are a ``ValueError``."""
+    seen: dict[str, str] = {}
+    for n in names:
+        f = field_name(n)
+        if f in seen:
+            raise ValueError(f"{what}: the names {seen[f]!r} and {n!r} are both logged as the "
+                             f"field {f!r} (a field name keeps only [A-Za-z0-9_])")
+        seen[f] = n
+    return tuple(seen)
+
+
+def _files(descriptor: Descriptor) -> list[FileDescriptor]:
+    """The message's file and every file it imports, each after its imports."""
+    out: list[FileDescriptor] = []
+
+    def visit(f: FileDescriptor) -> None:
+        if f in out:
+            return
+        for dep in f.dependencies:
+            visit(dep)
+        out.append(f)
+
+    visit(descriptor.file)
     return out
 
 
-def _time(description: str) -> Schema:
-    return _object(
-        {
-            "sec": {"type": "integer", "minimum": 0},
-            "nsec": {"type": "integer", "minimum": 0, "maximum": 999_999_999},
-        },
-        title="time",
-        description=description,
-    )
+def file_descriptor_set(descriptor: Descriptor) -> bytes:
+    """The schema record's data of a message type: a serialized ``FileDescriptorSet``."""
+    fds = descriptor_pb2.FileDescriptorSet()
+    for f in _files(descriptor):
+        f.CopyToProto(fds.file.add())
+    return fds.SerializeToString()
 
 
-def _xyz(title: str, description: str, unit: str) -> Schema:
-    return _object(
-        {axis: _number(f"{axis} component [{unit}]") for axis in "xyz"},
-        title=title,
-        description=description,
-    )
+_DOUBLE = descriptor_pb2.FieldDescriptorProto.TYPE_DOUBLE
+_STRING = descriptor_pb2.FieldDescriptorProto.TYPE_STRING
+_MESSAGE = descriptor_pb2.FieldDescriptorProto.TYPE_MESSAGE
 
 
-def named_values_schema(names: Sequence[str], description: str, unit: str = "") -> Schema:
-    """An object with one number per name (e.g. ``{"s1": 0.2, "s2": -1.0}``)."""
-    suffix = f" [{unit}]" if unit else ""
-    return _object({n: _number(f"{n}{suffix}") for n in names}, description=description)
+def _field(msg: descriptor_pb2.DescriptorProto, name: str, kind: str) -> None:
+    """Add field ``name`` to ``msg``: ``double``, ``string`` or a message type's full name."""
+    f = msg.field.add(name=name, number=len(msg.field) + 1,
+                      label=descriptor_pb2.FieldDescriptorProto.LABEL_OPTIONAL)
+    if kind == "double":
+        f.type = _DOUBLE
+    elif kind == "string":
+        f.type = _STRING
+    else:
+        f.type, f.type_name = _MESSAGE, f".{kind}"
 
 
-def _joint_states() -> Schema:
-    joint = _object(
-        {
-            "name": {"type": "string", "description": "Joint name (as in the URDF)"},
-            "position": _number("Joint position [rad or m]"),
-            "velocity": _number("Joint velocity [rad/s or m/s]"),
-            "acceleration": _number("Joint acceleration [rad/s² or m/s²]"),
-            "effort": _number("Joint effort u, the commanded torque or force [N·m or N]"),
-        },
-        title="foxglove.JointState",
-        description="State of one joint",
-    )
-    return _object(
-        {
-            "timestamp": _time("Time of the joint states (simulated time from the start)"),
-            "joints": {"type": "array", "items": joint, "description": "Joint states"},
-        },
-        title="foxglove.JointStates",
-        description="State of the robot's joints at one time",
-    )
+class OwnSchemas:
+    """Our ``hybridtask.*`` message types, built from the task's (mapped) names.
 
+    Each schema is a ``hybridtask/<Name>.proto`` file in a pool of its own, so that two logs
+    of different tasks never share a definition.
+    """
 
-def _frame_transforms() -> Schema:
-    transform = _object(
-        {
-            "timestamp": _time("Time of the transform"),
-            "parent_frame_id": {"type": "string", "description": "Parent frame"},
-            "child_frame_id": {"type": "string", "description": "Child frame"},
-            "translation": _xyz(
-                "foxglove.Vector3", "Origin of the child frame in the parent frame", "m"
-            ),
-            "rotation": _object(
-                {c: _number(f"{c} component") for c in "xyzw"},
-                title="foxglove.Quaternion",
-                description="Orientation of the child frame in the parent frame",
-            ),
-        },
-        title="foxglove.FrameTransform",
-        description="Pose of a child frame in its parent frame",
-    )
-    return _object(
-        {"transforms": {"type": "array", "items": transform, "description": "Transforms"}},
-        title="foxglove.FrameTransforms",
-        description="Frame transforms at one time",
-    )
+    PACKAGE = "hybridtask"
 
+    def __init__(self, *, coordinates: Sequence[str], active: Sequence[str],
+                 reaction: Sequence[str], desired: Sequence[str], checks: Sequence[str]) -> None:
+        self._pool = descriptor_pool.DescriptorPool()
+        for dep in (Timestamp.DESCRIPTOR, Vector3.DESCRIPTOR):
+            for f in _files(dep):
+                proto = descriptor_pb2.FileDescriptorProto()
+                f.CopyToProto(proto)
+                self._pool.Add(proto)
+        stamp = ("timestamp", _TIMESTAMP)
+        self._add("EnvironmentState", [stamp], [("Coordinates", [
+            ("s", coordinates), ("s_dot", coordinates), ("s_ddot", coordinates)])])
+        self._add("ContactWrench", [stamp, ("frame_id", "string"), ("wrench", "Wrench")],
+                  [], wrench=True)
+        self._add("ContactLambda", [stamp], [("Active", [("active", active)]),
+                                            ("Reaction", [("reaction", reaction)])])
+        self._add("TaskDesired", [stamp], [("Values", [("values", desired)])])
+        self._add("Checks", [stamp], [("Values", [("values", checks)])])
 
-def build_schemas(
-    *,
-    coordinate_names: Sequence[str],
-    active_names: Sequence[str],
-    reaction_names: Sequence[str],
-    desired_names: Sequence[str],
-    check_names: Sequence[str],
-) -> dict[str, Schema]:
-    """topic -> JSON schema of its messages."""
-    stamp = _time("Simulated time from the task's start")
-    return {
-        "/joint_states": _joint_states(),
-        "/tf": _frame_transforms(),
-        "/environment/state": _object(
-            {
-                "timestamp": stamp,
-                "s": named_values_schema(coordinate_names, "Environment coordinates s"),
-                "s_dot": named_values_schema(coordinate_names, "Their velocities ṡ"),
-                "s_ddot": named_values_schema(coordinate_names, "Their accelerations s̈"),
-            },
-            title=SCHEMA_NAMES["/environment/state"],
-            description="State of the environment's coordinates by name",
-        ),
-        "/contact/wrench": _object(
-            {
-                "timestamp": stamp,
-                "frame_id": {"type": "string", "description": "Frame of the wrench"},
-                "wrench": _object(
-                    {
-                        "force": _xyz("Vector3", "Force on the environment", "N"),
-                        "torque": _xyz("Vector3", "Torque on the environment", "N·m"),
-                    },
-                    title="Wrench",
-                ),
-            },
-            title=SCHEMA_NAMES["/contact/wrench"],
-            description="Contact wrench (as geometry_msgs/WrenchStamped)",
-        ),
-        "/contact/lambda": _object(
-            {
-                "timestamp": stamp,
-                "active": named_values_schema(active_names, "Active contact multipliers"),
-                "reaction": named_values_schema(reaction_names, "Reaction multipliers"),
-            },
-            title=SCHEMA_NAMES["/contact/lambda"],
-            description="Contact force multipliers by name",
-        ),
-        "/task/desired": _object(
-            {
-                "timestamp": stamp,
-                "values": named_values_schema(desired_names, "Desired task values"),
-            },
-            title=SCHEMA_NAMES["/task/desired"],
-            description="Desired values of the task (s_D, ṡ_D, force set-points, …)",
-        ),
-        "/checks": _object(
-            {
-                "timestamp": stamp,
-                "values": named_values_schema(check_names, "Value of every check"),
-            },
-            title=SCHEMA_NAMES["/checks"],
-            description="Value of every check at this sample",
-        ),
-    }
+    def _add(self, name: str, fields: list[tuple[str, str]],
+             groups: list[tuple[str, list[tuple[str, Sequence[str]]]]],
+             wrench: bool = False) -> None:
+        proto = descriptor_pb2.FileDescriptorProto(
+            name=f"{self.PACKAGE}/{name}.proto", package=self.PACKAGE, syntax="proto3",
+            dependency=[Timestamp.DESCRIPTOR.file.name]
+            + ([Vector3.DESCRIPTOR.file.name] if wrench else []),
+        )
+        msg = proto.message_type.add(name=name)
+        full = f"{self.PACKAGE}.{name}"
+        for field, kind in fields:
+            if kind == "Wrench":
+                nested = msg.nested_type.add(name="Wrench")
+                _field(nested, "force", _VECTOR3)
+                _field(nested, "torque", _VECTOR3)
+                kind = f"{full}.Wrench"
+            _field(msg, field, kind)
+        for type_name, members in groups:
+            nested = msg.nested_type.add(name=type_name)
+            for n in members[0][1]:
+                _field(nested, n, "double")
+            for field, _ in members:
+                _field(msg, field, f"{full}.{type_name}")
+        self._pool.Add(proto)
+
+    def __getitem__(self, schema_name: str) -> Descriptor:
+        """The message type of a schema name, e.g. ``hybridtask.Checks``."""
+        return self._pool.FindMessageTypeByName(schema_name)

@@ -1,4 +1,10 @@
-"""Streaming, atomic MCAP writer of a task's samples (SPEC §11)."""
+"""Streaming, atomic MCAP writer of a task's samples: protobuf messages, the Foxglove SDK.
+
+Each message is packed from its topic's fixed layout (:mod:`hybridtask.log.wire`) and handed
+as bytes to the Foxglove SDK's MCAP writer (``foxglove-sdk``, a Rust core), which chunks,
+compresses (zstd) and checksums the file. The SDK writes no wall-clock time: the same samples
+give the same bytes.
+"""
 
 from __future__ import annotations
 
@@ -13,48 +19,35 @@ from pathlib import Path
 from types import TracebackType
 from typing import IO, Any
 
+import foxglove
 import numpy as np
-from mcap.writer import CompressionType, Writer
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
 from hybridtask import __version__ as hybridtask_version
 from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.inputs import reason_of
-from hybridtask.log.schemas import SCHEMA_NAMES, build_schemas
+from hybridtask.log.schemas import OwnSchemas, field_names, file_descriptor_set
+from hybridtask.log.topics import TOPICS, Names, Sample, Topic
+from hybridtask.log.wire import Packer, timestamp_bytes
 from hybridtask.outputs import file_mode, fsync_dir, temporary_beside
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
 
 SUMMARY_METADATA = "hybridtask.summary"
 _NS = 1_000_000_000
-_SEQ_MASK = 0xFFFFFFFF
-
-# One encoder for every message: the same output as
-# json.dumps(msg, allow_nan=False, separators=(",", ":")), without building an encoder per call.
-_ENCODE = json.JSONEncoder(allow_nan=False, separators=(",", ":"), check_circular=False).encode
 
 
-def _mcap_version() -> str:
+def _sdk_version() -> str:
     try:
-        return version("mcap")
-    except PackageNotFoundError:  # pragma: no cover - mcap installed from a source tree
+        return version("foxglove-sdk")
+    except PackageNotFoundError:  # pragma: no cover - the SDK installed from a source tree
         return "unknown"
 
 
 def default_library() -> str:
-    """The header's ``library``: hybridtask's and mcap's versions."""
-    return f"hybridtask {hybridtask_version}; mcap {_mcap_version()}"
-
-
-def _compression() -> CompressionType:
-    try:
-        import zstandard  # noqa: F401
-    except ImportError:
-        try:
-            import lz4.frame  # noqa: F401
-        except ImportError:
-            return CompressionType.NONE
-        return CompressionType.LZ4
-    return CompressionType.ZSTD
+    """Who wrote the log: hybridtask's and the Foxglove SDK's versions (the MCAP header's
+    ``library`` is the SDK's own, so this goes in the ``hybridtask.summary`` metadata)."""
+    return f"hybridtask {hybridtask_version}; foxglove-sdk {_sdk_version()}"
 
 
 def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
@@ -71,7 +64,7 @@ def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
 def _floats(x: Any, n: int, what: str) -> list[float]:
     """A length-``n`` list of Python floats (numpy arrays converted once with ``tolist``)."""
     if isinstance(x, np.ndarray):
-        v = (x if x.ndim == 1 else x.reshape(-1)).tolist()
+        v = (x if x.ndim == 1 else x.reshape(-1)).astype(float, copy=False).tolist()
     else:
         v = [float(a) for a in x]
     if len(v) != n:
@@ -79,30 +72,36 @@ def _floats(x: Any, n: int, what: str) -> list[float]:
     return v
 
 
-def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> dict[str, float]:
+def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list[float]:
+    """The values of ``names`` in order, as floats; exactly these names are expected."""
     if len(values) != len(names):
         raise ValueError(f"{what}: expected the names {list(names)}, got {list(values)}")
     try:
-        return {n: float(values[n]) for n in names}
+        return [float(values[n]) for n in names]
     except KeyError as e:
         raise ValueError(f"{what}: missing {e.args[0]!r}; expected {list(names)}") from None
 
 
-def _find_nonfinite(obj: Any, path: str) -> tuple[str, float] | None:
-    """The first non-finite float of a message and its path, e.g. ``joints[elbow].velocity``."""
-    if isinstance(obj, float):
-        return None if math.isfinite(obj) else (path, obj)
-    if isinstance(obj, dict):
-        for k, v in obj.items():
-            hit = _find_nonfinite(v, f"{path}.{k}" if path else str(k))
-            if hit:
-                return hit
-    elif isinstance(obj, list):
-        for i, v in enumerate(obj):
-            label = v.get("name", v.get("child_frame_id", i)) if isinstance(v, dict) else i
-            hit = _find_nonfinite(v, f"{path}[{label}]")
-            if hit:
-                return hit
+def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str, str], ...],
+                                                                list[float]]:
+    """``((child, parent), ...)`` and the 7 pose numbers of every frame, checked."""
+    keys = []
+    poses: list[float] = []
+    for child, (pos, quat, parent) in frames.items():
+        if not isinstance(parent, str) or not isinstance(child, str):
+            raise ValueError(f"frames[{child}]: the frame names must be strings")
+        p = _floats(pos, 3, f"frames[{child}] position")
+        r = _floats(quat, 4, f"frames[{child}] quaternion")
+        keys.append((child, parent))
+        poses += p
+        poses += r
+    return tuple(keys), poses
+
+
+def _first_nonfinite(values: list[float], labels: tuple[str, ...]) -> tuple[str, float] | None:
+    for label, v in zip(labels, values, strict=True):
+        if not math.isfinite(v):
+            return label, v
     return None
 
 
@@ -149,8 +148,12 @@ def summary_metadata(summary: Mapping[str, Any]) -> dict[str, str]:
     return out
 
 
-def _discard(file: IO[bytes], tmp: str) -> None:
+def _discard(file: IO[bytes], tmp: str, mcap: list[Any]) -> None:
+    """Close the SDK's writer (its summary goes to a file about to go), the file, remove it."""
     try:
+        with contextlib.suppress(Exception):
+            if mcap:
+                mcap.pop().close()
         with contextlib.suppress(OSError):  # a full disk fails the last flush too
             file.close()
     finally:
@@ -174,7 +177,9 @@ class McapLogWriter:
         check_names: names of the checks logged on ``/checks`` every sample.
         desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's.
         attachments: ``(name, media_type, data)`` written at close (task file, URDF).
-        library: the MCAP header's ``library``.
+        library: who wrote the log, the ``library`` key of the ``hybridtask.summary``
+            metadata (default :func:`default_library`).
+        chunk_size: uncompressed size at which a chunk is closed [bytes].
         guard: called right before the rename onto ``path``; it raises to refuse it
             (:meth:`hybridtask.outputs.Output.check`).
     """
@@ -202,23 +207,31 @@ class McapLogWriter:
         self._checks = _names(check_names, "check_names")
         self._desired = None if desired_names is None else _names(desired_names, "desired_names")
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
+        self._library = default_library() if library is None else library
         self._last_ns = -1
-        self._seq = 0
+        self._samples = 0
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
         fd, name = temporary_beside(self.path)
         file = os.fdopen(fd, "wb")
         self._file = file
         self.temp_path = Path(name)
-        self._finalizer = weakref.finalize(self, _discard, file, name)
+        self._mcap_ref: list[Any] = []  # the SDK's writer, for the finalizer to close
+        self._finalizer = weakref.finalize(self, _discard, file, name, self._mcap_ref)
         try:
-            self._writer = Writer(
-                file, chunk_size=chunk_size, compression=_compression(),
-                enable_crcs=True, enable_data_crcs=True,
+            self._context = foxglove.Context()
+            options = MCAPWriteOptions(
+                compression=MCAPCompression.Zstd, profile="", chunk_size=chunk_size,
+                calculate_chunk_crcs=True, calculate_data_section_crc=True,
+                calculate_summary_section_crc=True, calculate_attachment_crcs=True,
+                compression_threads=0,  # in this thread: no thread pool per log
             )
-            self._writer.start(profile="", library=default_library() if library is None
-                               else library)
-            self._channels: dict[str, int] = {}
+            self._mcap = foxglove.open_mcap(file, context=self._context,
+                                            writer_options=options)
+            self._mcap_ref.append(self._mcap)
+            self._channels: list[tuple[Topic, Callable[..., None]]] = []
+            self._packers: list[dict[Any, Packer]] = [{} for _ in TOPICS]
+            self._names: Names | None = None
             if self._desired is not None:
                 self._register_all()
         except BaseException:
@@ -228,27 +241,43 @@ class McapLogWriter:
     # -- channels --------------------------------------------------------------------------
 
     def _register_all(self) -> None:
-        """Register every schema and channel, once (at the start, or at the first sample
-        when the desired names come from it)."""
-        schemas = build_schemas(
-            coordinate_names=self._coords, active_names=self._active,
-            reaction_names=self._reaction, desired_names=self._desired or (),
-            check_names=self._checks,
+        """Register every topic's schema and channel, once (at the start, or at the first
+        sample when the desired names come from it)."""
+        desired = self._desired or ()
+        names = Names(
+            joints=self._joints, coordinates=field_names(self._coords, "coordinate_names"),
+            active=field_names(self._active, "active_names"),
+            reaction=field_names(self._reaction, "reaction_names"),
+            desired=field_names(desired, "desired_names"),
+            checks=field_names(self._checks, "check_names"),
         )
-        for topic, name in SCHEMA_NAMES.items():
-            data = json.dumps(schemas[topic], ensure_ascii=False, separators=(",", ":"))
-            schema_id = self._writer.register_schema(
-                name=name, encoding="jsonschema", data=data.encode()
-            )
-            self._channels[topic] = self._writer.register_channel(
-                topic=topic, message_encoding="json", schema_id=schema_id
-            )
+        own = OwnSchemas(coordinates=names.coordinates, active=names.active,
+                         reaction=names.reaction, desired=names.desired, checks=names.checks)
+        self._messages = []
+        for topic in TOPICS:
+            message = topic.message_type(own)
+            schema = foxglove.Schema(name=topic.schema, encoding="protobuf",
+                                     data=file_descriptor_set(message))
+            channel = foxglove.Channel(topic.topic, schema=schema, message_encoding="protobuf",
+                                       context=self._context)
+            self._channels.append((topic, channel.log))
+            self._messages.append(message)
+        self._names = names
+
+    def _packer(self, i: int, topic: Topic, sample: Sample, stamp_size: int) -> Packer:
+        key = topic.key(sample, stamp_size)
+        packer = self._packers[i].get(key)
+        if packer is None:
+            assert self._names is not None
+            packer = topic.layout(self._messages[i], self._names, sample, stamp_size).packer()
+            self._packers[i][key] = packer
+        return packer
 
     # -- samples ---------------------------------------------------------------------------
 
     @property
     def samples_written(self) -> int:
-        return self._seq
+        return self._samples
 
     def write_sample(
         self,
@@ -285,87 +314,47 @@ class McapLogWriter:
                 f"sample time t={t} s is negative or before the previous sample "
                 f"({self._last_ns / _NS} s)"
             )
-        sec, nsec = divmod(ns, _NS)
-        stamp = {"sec": sec, "nsec": nsec}
-
-        n = len(self._joints)
-        qv = _floats(q, n, "q")
-        qdv = _floats(qdot, n, "qdot")
-        qddv = _floats(qddot, n, "qddot")
-        uv = _floats(u, n, "u")
-        joints = [
-            {"name": nm, "position": a, "velocity": b, "acceleration": c, "effort": d}
-            for nm, a, b, c, d in zip(self._joints, qv, qdv, qddv, uv, strict=True)
-        ]
-        transforms = []
-        for child, (pos, quat, parent) in frames.items():
-            px, py, pz = _floats(pos, 3, f"frames[{child}] position")
-            rx, ry, rz, rw = _floats(quat, 4, f"frames[{child}] quaternion")
-            if not isinstance(parent, str):
-                raise ValueError(f"frames[{child}]: the parent frame must be a string")
-            transforms.append({
-                "timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
-                "translation": {"x": px, "y": py, "z": pz},
-                "rotation": {"x": rx, "y": ry, "z": rz, "w": rw},
-            })
-        e = len(self._coords)
-        coords = self._coords
-        fx, fy, fz, tx, ty, tz = _floats(wrench6, 6, "wrench6")
+        n, e = len(self._joints), len(self._coords)
+        tf_keys, poses = _frames(frames)
         if not self._channels:
             self._desired = _names(list(desired), "desired")
             self._register_all()
-        desired_names = self._desired or ()
-
-        messages = (
-            ("/joint_states", {"timestamp": stamp, "joints": joints}),
-            ("/tf", {"transforms": transforms}),
-            ("/environment/state", {
-                "timestamp": stamp,
-                "s": dict(zip(coords, _floats(s, e, "s"), strict=True)),
-                "s_dot": dict(zip(coords, _floats(sdot, e, "sdot"), strict=True)),
-                "s_ddot": dict(zip(coords, _floats(sddot, e, "sddot"), strict=True)),
-            }),
-            ("/contact/wrench", {
-                "timestamp": stamp, "frame_id": "world",
-                "wrench": {"force": {"x": fx, "y": fy, "z": fz},
-                           "torque": {"x": tx, "y": ty, "z": tz}},
-            }),
-            ("/contact/lambda", {
-                "timestamp": stamp,
-                "active": dict(zip(self._active, _floats(
-                    lambda_A, len(self._active), "lambda_A"), strict=True)),
-                "reaction": dict(zip(self._reaction, _floats(
-                    lambda_R, len(self._reaction), "lambda_R"), strict=True)),
-            }),
-            ("/task/desired", {
-                "timestamp": stamp, "values": _named(desired_names, desired, "desired"),
-            }),
-            ("/checks", {"timestamp": stamp, "values": _named(self._checks, checks, "checks")}),
+        sample = Sample(
+            q=_floats(q, n, "q"), qdot=_floats(qdot, n, "qdot"),
+            qddot=_floats(qddot, n, "qddot"), u=_floats(u, n, "u"),
+            frames=tf_keys, poses=poses,
+            s=_floats(s, e, "s"), sdot=_floats(sdot, e, "sdot"), sddot=_floats(sddot, e, "sddot"),
+            wrench6=_floats(wrench6, 6, "wrench6"),
+            lambda_A=_floats(lambda_A, len(self._active), "lambda_A"),
+            lambda_R=_floats(lambda_R, len(self._reaction), "lambda_R"),
+            desired=_named(self._desired or (), desired, "desired"),
+            checks=_named(self._checks, checks, "checks"),
         )
-        # Serialise everything first: a NaN anywhere leaves the sample unwritten.
+        stamp = timestamp_bytes(*divmod(ns, _NS))
+        size = len(stamp)
+        # Pack everything first: a NaN anywhere leaves the sample unwritten.
         encoded = []
-        for topic, msg in messages:
-            try:
-                encoded.append((self._channels[topic], _ENCODE(msg).encode()))
-            except ValueError:
-                hit = _find_nonfinite(msg, "")
-                if hit is None:
-                    raise
-                raise NumericalError(
-                    f"MCAP log topic {topic}",
-                    f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
-                    "(the sample was not written)",
-                ) from None
-        seq = self._seq & _SEQ_MASK
-        add = self._writer.add_message
+        for i, (topic, log) in enumerate(self._channels):
+            doubles = topic.doubles(sample)
+            packer = self._packer(i, topic, sample, size)
+            total = sum(doubles)
+            if total - total != 0.0:  # an inf or a NaN, or (rarely) finite values that overflow
+                hit = _first_nonfinite(doubles, packer.labels)
+                if hit is not None:
+                    raise NumericalError(
+                        f"MCAP log topic {topic.topic}",
+                        f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
+                        "(the sample was not written)",
+                    )
+            encoded.append((log, packer.pack([stamp, *doubles])))
         try:
-            for channel, data in encoded:
-                add(channel_id=channel, log_time=ns, data=data, publish_time=ns, sequence=seq)
-        except OSError as e:  # the disk is full, the file system went away, ...
+            for log, data in encoded:
+                log(data, log_time=ns)
+        except OSError as err:  # the disk is full, the file system went away, ...
             self.abort()
-            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(e)}") from e
+            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(err)}") from err
         self._last_ns = ns
-        self._seq += 1
+        self._samples += 1
 
     # -- closing ---------------------------------------------------------------------------
 
@@ -383,11 +372,13 @@ class McapLogWriter:
             if not self._channels:
                 self._register_all()
             for name, media_type, data in self._attachments:
-                self._writer.add_attachment(
-                    create_time=0, log_time=0, name=name, media_type=media_type, data=data
-                )
-            self._writer.add_metadata(SUMMARY_METADATA, summary_metadata(summary or {}))
-            self._writer.finish()
+                self._mcap.attach(log_time=0, create_time=0, name=name, media_type=media_type,
+                                  data=data)
+            metadata = summary_metadata(summary or {})
+            metadata["library"] = self._library
+            self._mcap.write_metadata(SUMMARY_METADATA, metadata)
+            self._mcap_ref.clear()
+            self._mcap.close()
             self._file.flush()
             os.fsync(self._file.fileno())
             os.chmod(self.temp_path, file_mode())
