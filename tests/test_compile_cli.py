@@ -148,7 +148,7 @@ def test_builtin_task_compiles_to_a_complete_log(task_file: Path, tmp_path: Path
         assert log.topics.get(topic) == n, (topic, log.topics)
     assert log.schema_names["/joint_states"] == "foxglove.JointStates"
     assert log.schema_names["/tf"] == "foxglove.FrameTransforms"
-    assert "hybridtask" in log.library and "mcap" in log.library
+    assert "hybridtask" in log.metadata[SUMMARY_METADATA]["library"]  # the header: the SDK's
 
     times = np.array([round(i / rate * NS) for i in range(n)], dtype=np.int64)
     for topic in TOPICS:

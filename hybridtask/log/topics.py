@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
 from google.protobuf.descriptor import Descriptor
 
@@ -42,28 +42,28 @@ class Names:
     checks: tuple[str, ...]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Sample:
-    """One sample's numbers as Python floats, their counts checked.
+    """One sample's numbers (Python floats or numpy scalars), their counts checked.
 
     ``frames``: ``(child, parent)`` of every transform; ``poses``: their position xyz and
     quaternion xyzw, 7 numbers a frame, in the same order.
     """
 
-    q: list[float]
-    qdot: list[float]
-    qddot: list[float]
-    u: list[float]
+    q: list[Any]
+    qdot: list[Any]
+    qddot: list[Any]
+    u: list[Any]
     frames: tuple[tuple[str, str], ...]
-    poses: list[float]
-    s: list[float]
-    sdot: list[float]
-    sddot: list[float]
-    wrench6: list[float]
-    lambda_A: list[float]
-    lambda_R: list[float]
-    desired: list[float]
-    checks: list[float]
+    poses: list[Any]
+    s: list[Any]
+    sdot: list[Any]
+    sddot: list[Any]
+    wrench6: list[Any]
+    lambda_A: list[Any]
+    lambda_R: list[Any]
+    desired: list[Any]
+    checks: list[Any]
 
 
 class Topic:
@@ -80,7 +80,7 @@ class Topic:
         """What the layout depends on besides the names: the timestamp's size [bytes]."""
         return stamp_size
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         raise NotImplementedError
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -98,7 +98,7 @@ class JointStatesTopic(Topic):
     def message_type(self, own: OwnSchemas) -> Descriptor:
         return JOINT_STATES
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.q + sample.qdot + sample.qddot + sample.u
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -126,7 +126,7 @@ class FrameTransformsTopic(Topic):
     def key(self, sample: Sample, stamp_size: int) -> Hashable:
         return stamp_size, sample.frames
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.poses
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -152,7 +152,7 @@ class EnvironmentStateTopic(Topic):
     topic = "/environment/state"
     schema = "hybridtask.EnvironmentState"
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.s + sample.sdot + sample.sddot
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -171,7 +171,7 @@ class ContactWrenchTopic(Topic):
     topic = "/contact/wrench"
     schema = "hybridtask.ContactWrench"
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.wrench6
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -193,7 +193,7 @@ class ContactLambdaTopic(Topic):
     topic = "/contact/lambda"
     schema = "hybridtask.ContactLambda"
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.lambda_A + sample.lambda_R
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -210,7 +210,7 @@ class TaskDesiredTopic(Topic):
     topic = "/task/desired"
     schema = "hybridtask.TaskDesired"
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.desired
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,
@@ -225,7 +225,7 @@ class ChecksTopic(Topic):
     topic = "/checks"
     schema = "hybridtask.Checks"
 
-    def doubles(self, sample: Sample) -> list[float]:
+    def doubles(self, sample: Sample) -> list[Any]:
         return sample.checks
 
     def layout(self, message: Descriptor, names: Names, sample: Sample,

@@ -89,6 +89,9 @@ class Layout:
 
     def string(self, name: str, value: str) -> Layout:
         """A ``string`` field of constant value."""
+        if not isinstance(value, str):
+            raise ValueError(f"{self.descriptor.full_name}.{name} must be a string, got "
+                             f"{value!r}")
         data = value.encode()
         self.pieces.append(self._tag(name, _LENGTH_DELIMITED) + varint(len(data)) + data)
         return self

@@ -12,6 +12,7 @@ import contextlib
 import json
 import math
 import os
+import struct
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
@@ -61,40 +62,44 @@ def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
     return out
 
 
-def _floats(x: Any, n: int, what: str) -> list[float]:
-    """A length-``n`` list of Python floats (numpy arrays converted once with ``tolist``)."""
-    if isinstance(x, np.ndarray):
-        v = (x if x.ndim == 1 else x.reshape(-1)).astype(float, copy=False).tolist()
+def _floats(x: Any, n: int, what: str) -> list[Any]:
+    """The ``n`` numbers of an array or a list, as a list (numpy arrays with ``tolist``).
+
+    Their being numbers is checked when the sample's messages are packed.
+    """
+    if type(x) is list:
+        v = x
+    elif isinstance(x, np.ndarray):
+        v = (x if x.ndim == 1 else x.reshape(-1)).tolist()
     else:
-        v = [float(a) for a in x]
+        v = list(x)
     if len(v) != n:
         raise ValueError(f"{what}: expected {n} values, got {len(v)}")
     return v
 
 
-def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list[float]:
-    """The values of ``names`` in order, as floats; exactly these names are expected."""
+def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list[Any]:
+    """The values of ``names`` in order; exactly these names are expected."""
     if len(values) != len(names):
         raise ValueError(f"{what}: expected the names {list(names)}, got {list(values)}")
     try:
-        return [float(values[n]) for n in names]
+        return [values[n] for n in names]
     except KeyError as e:
         raise ValueError(f"{what}: missing {e.args[0]!r}; expected {list(names)}") from None
 
 
 def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str, str], ...],
-                                                                list[float]]:
-    """``((child, parent), ...)`` and the 7 pose numbers of every frame, checked."""
+                                                                list[Any]]:
+    """``((child, parent), ...)`` and the 7 pose numbers of every frame."""
     keys = []
-    poses: list[float] = []
+    poses: list[Any] = []
     for child, (pos, quat, parent) in frames.items():
-        if not isinstance(parent, str) or not isinstance(child, str):
-            raise ValueError(f"frames[{child}]: the frame names must be strings")
-        p = _floats(pos, 3, f"frames[{child}] position")
-        r = _floats(quat, 4, f"frames[{child}] quaternion")
+        if len(pos) != 3 or len(quat) != 4:
+            raise ValueError(f"frames[{child}]: expected a position of 3 values and a "
+                             f"quaternion of 4, got {len(pos)} and {len(quat)}")
         keys.append((child, parent))
-        poses += p
-        poses += r
+        poses.extend(pos)
+        poses.extend(quat)
     return tuple(keys), poses
 
 
@@ -231,6 +236,7 @@ class McapLogWriter:
             self._mcap_ref.append(self._mcap)
             self._channels: list[tuple[Topic, Callable[..., None]]] = []
             self._packers: list[dict[Any, Packer]] = [{} for _ in TOPICS]
+            self._last: list[tuple[Any, Packer | None]] = [(None, None) for _ in TOPICS]
             self._names: Names | None = None
             if self._desired is not None:
                 self._register_all()
@@ -260,17 +266,22 @@ class McapLogWriter:
                                      data=file_descriptor_set(message))
             channel = foxglove.Channel(topic.topic, schema=schema, message_encoding="protobuf",
                                        context=self._context)
-            self._channels.append((topic, channel.log))
+            self._channels.append((topic, channel.base.log))
             self._messages.append(message)
         self._names = names
 
     def _packer(self, i: int, topic: Topic, sample: Sample, stamp_size: int) -> Packer:
+        """The topic's packer for this sample's layout (the last one's, most often)."""
         key = topic.key(sample, stamp_size)
+        last_key, last = self._last[i]
+        if last is not None and key == last_key:
+            return last
         packer = self._packers[i].get(key)
         if packer is None:
             assert self._names is not None
             packer = topic.layout(self._messages[i], self._names, sample, stamp_size).packer()
             self._packers[i][key] = packer
+        self._last[i] = (key, packer)
         return packer
 
     # -- samples ---------------------------------------------------------------------------
@@ -337,19 +348,24 @@ class McapLogWriter:
         for i, (topic, log) in enumerate(self._channels):
             doubles = topic.doubles(sample)
             packer = self._packer(i, topic, sample, size)
-            total = sum(doubles)
-            if total - total != 0.0:  # an inf or a NaN, or (rarely) finite values that overflow
-                hit = _first_nonfinite(doubles, packer.labels)
-                if hit is not None:
-                    raise NumericalError(
-                        f"MCAP log topic {topic.topic}",
-                        f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
-                        "(the sample was not written)",
-                    )
-            encoded.append((log, packer.pack([stamp, *doubles])))
+            try:
+                total = sum(doubles)
+                if total - total != 0.0:  # an inf or a NaN, or finite values that overflow
+                    hit = _first_nonfinite(doubles, packer.labels)
+                    if hit is not None:
+                        raise NumericalError(
+                            f"MCAP log topic {topic.topic}",
+                            f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
+                            "(the sample was not written)",
+                        )
+                encoded.append((log, packer.pack([stamp, *doubles])))
+            except (TypeError, struct.error):
+                raise ValueError(f"MCAP log topic {topic.topic}: " + ", ".join(
+                    f"{label} is {v!r}" for label, v in zip(packer.labels, doubles, strict=True)
+                    if not isinstance(v, int | float)) + "; expected numbers") from None
         try:
             for log, data in encoded:
-                log(data, log_time=ns)
+                log(data, ns)
         except OSError as err:  # the disk is full, the file system went away, ...
             self.abort()
             raise TaskFileError(None, f"cannot write {self.path}: {reason_of(err)}") from err
