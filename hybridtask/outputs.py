@@ -210,21 +210,22 @@ def written_by_hybridtask(path: Path) -> bool:
             return False
         head = f.read(_HEAD_BYTES)
     if head.startswith(_MCAP_MAGIC):
-        return _mcap_library(head).startswith(GENERATOR)
+        return any(mark.startswith(GENERATOR) for mark in _mcap_marks(head))
     if head.startswith(b"\x89PNG"):
         return b"Software\x00" + GENERATOR.encode() in head
     return bool(re.match(rb'\s*(\{\s*"hybridtask"\s*:|<!DOCTYPE html>\s*<html[^>]*>\s*<head>'
                          rb'\s*<meta name="generator" content="hybridtask)', head))
 
 
-def _mcap_library(head: bytes) -> str:
-    """The ``library`` of an MCAP header in ``head`` ("" if there is none)."""
+def _mcap_marks(head: bytes) -> tuple[str, ...]:
+    """The ``profile`` and ``library`` of an MCAP header in ``head`` (none if there is none;
+    the log writer's library is the Foxglove SDK's, its profile is hybridtask's mark)."""
     from mcap.records import Header
     from mcap.stream_reader import StreamReader
 
     try:
         record = next(iter(StreamReader(io.BytesIO(head), skip_magic=False).records))
     except Exception:  # truncated, corrupt or not an MCAP header: not ours
-        return ""
-    return record.library if isinstance(record, Header) else ""
+        return ()
+    return (record.profile, record.library) if isinstance(record, Header) else ()
 

@@ -35,6 +35,9 @@ from hybridtask.outputs import file_mode, fsync_dir, temporary_beside
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
 
 SUMMARY_METADATA = "hybridtask.summary"
+# The MCAP header's profile: hybridtask's generator mark (hybridtask.outputs recognises its own
+# files by it), since the header's library is the SDK's.
+PROFILE = "hybridtask"
 _NS = 1_000_000_000
 
 
@@ -153,6 +156,35 @@ def summary_metadata(summary: Mapping[str, Any]) -> dict[str, str]:
     return out
 
 
+class _Sink:
+    """The file as the SDK writes it, keeping the first ``OSError`` (the SDK reports it as a
+    ``RuntimeError``, or only in its own log): a full disk is then reported as such."""
+
+    def __init__(self, file: IO[bytes]) -> None:
+        self._file = file
+        self.error: OSError | None = None
+
+    def write(self, data: bytes | bytearray) -> int:
+        try:
+            return self._file.write(data)
+        except OSError as e:
+            self.error = self.error or e
+            raise
+
+    def seek(self, offset: int, whence: int = os.SEEK_SET) -> int:
+        return self._file.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        try:
+            self._file.flush()
+        except OSError as e:
+            self.error = self.error or e
+            raise
+
+
 def _discard(file: IO[bytes], tmp: str, mcap: list[Any]) -> None:
     """Close the SDK's writer (its summary goes to a file about to go), the file, remove it."""
     try:
@@ -226,12 +258,13 @@ class McapLogWriter:
         try:
             self._context = foxglove.Context()
             options = MCAPWriteOptions(
-                compression=MCAPCompression.Zstd, profile="", chunk_size=chunk_size,
+                compression=MCAPCompression.Zstd, profile=PROFILE, chunk_size=chunk_size,
                 calculate_chunk_crcs=True, calculate_data_section_crc=True,
                 calculate_summary_section_crc=True, calculate_attachment_crcs=True,
                 compression_threads=0,  # in this thread: no thread pool per log
             )
-            self._mcap = foxglove.open_mcap(file, context=self._context,
+            self._sink = _Sink(file)
+            self._mcap = foxglove.open_mcap(self._sink, context=self._context,
                                             writer_options=options)
             self._mcap_ref.append(self._mcap)
             self._channels: list[tuple[Topic, Callable[..., None]]] = []
@@ -366,11 +399,20 @@ class McapLogWriter:
         try:
             for log, data in encoded:
                 log(data, ns)
-        except OSError as err:  # the disk is full, the file system went away, ...
-            self.abort()
-            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(err)}") from err
+        except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
+            self._write_failed(err)
+        if self._sink.error is not None:
+            self._write_failed(self._sink.error)
         self._last_ns = ns
         self._samples += 1
+
+    def _write_failed(self, err: BaseException) -> None:
+        """Abort and raise the write error as an input error (exit 2) naming the file."""
+        self.abort()
+        cause = self._sink.error or err
+        if not isinstance(cause, OSError):
+            raise err
+        raise TaskFileError(None, f"cannot write {self.path}: {reason_of(cause)}") from cause
 
     # -- closing ---------------------------------------------------------------------------
 
@@ -402,9 +444,8 @@ class McapLogWriter:
             if self._guard is not None:
                 self._guard()
             os.replace(self.temp_path, self.path)
-        except OSError as e:
-            self.abort()
-            raise TaskFileError(None, f"cannot write {self.path}: {reason_of(e)}") from e
+        except (OSError, RuntimeError) as e:
+            self._write_failed(e)
         except BaseException:
             self.abort()
             raise
