@@ -1,16 +1,16 @@
-"""MCAP output of a task (SPEC §11): JSON messages that Foxglove plots with no plugin.
+"""MCAP output of a task: protobuf messages that Foxglove plots with no plugin.
 
 Every sample writes one message on each topic, with log_time = publish_time = the
 simulated time from the task's start in ns, ``round(t·1e9)`` (the output is reproducible:
-no wall-clock time anywhere in the file). Messages are compact JSON
-(``message_encoding: json``), each channel with a JSON schema (``encoding: jsonschema``).
+no wall-clock time anywhere in the file). Messages are protobuf (``message_encoding:
+protobuf``), each channel's schema a ``FileDescriptorSet`` (``encoding: protobuf``); the
+topics, one class each, are in :mod:`hybridtask.log.topics`:
 
-Topics (schema in brackets):
-
-- ``/joint_states`` (``foxglove.JointStates``): ``timestamp {sec, nsec}``; ``joints[]`` with
+- ``/joint_states`` (Foxglove's ``foxglove.JointStates``): ``timestamp``; ``joints[]`` with
   ``name``, ``position`` q, ``velocity`` q̇, ``acceleration`` q̈, ``effort`` u.
-- ``/tf`` (``foxglove.FrameTransforms``): ``transforms[]`` with ``timestamp`` (= log time),
-  ``parent_frame_id``, ``child_frame_id``, ``translation {x,y,z}``, ``rotation {x,y,z,w}``.
+- ``/tf`` (Foxglove's ``foxglove.FrameTransforms``): ``transforms[]`` with ``timestamp``
+  (= log time), ``parent_frame_id``, ``child_frame_id``, ``translation {x,y,z}``,
+  ``rotation {x,y,z,w}``.
 - ``/environment/state`` (``hybridtask.EnvironmentState``): ``timestamp``; ``s``, ``s_dot``,
   ``s_ddot``, each coordinate name -> value.
 - ``/contact/wrench`` (``hybridtask.ContactWrench``): ``timestamp``, ``frame_id`` "world",
@@ -21,12 +21,16 @@ Topics (schema in brackets):
   (``s_D``, ``s_D_dot``, ``f_t``, …).
 - ``/checks`` (``hybridtask.Checks``): ``timestamp``; ``values`` check name -> value.
 
+Names become field names by :func:`hybridtask.log.schemas.field_name` (``[A-Za-z0-9_]`` kept,
+anything else ``_``: check ``constraint.pushing`` is the field ``values.constraint_pushing``).
+The reader gives a timestamp as ``{sec, nsec}``.
+
 At the end: the metadata record ``hybridtask.summary`` (key ``summary``: the whole summary as
-JSON; keys ``passed`` and ``check.<name>`` = ``pass``/``fail`` when the summary has them),
-the attachments (task file ``application/yaml``, URDF ``application/xml``), and the header's
-``library`` naming hybridtask's and mcap's versions. Chunks are zstd-compressed, with chunk
-and data-section CRCs. A NaN or inf is never written: it raises
-:class:`~hybridtask.errors.NumericalError`.
+JSON; ``library``: hybridtask's and the Foxglove SDK's versions; keys ``passed`` and
+``check.<name>`` = ``pass``/``fail`` when the summary has them) and the attachments (task file
+``application/yaml``, URDF ``application/xml``). The header's profile is ``hybridtask``, its
+library the SDK's. Chunks are zstd-compressed, with chunk, data-section, summary and attachment
+CRCs. A NaN or inf is never written: it raises :class:`~hybridtask.errors.NumericalError`.
 """
 
 from hybridtask.log.reader import LogContents, log_arrays, read_log, summarize_log
