@@ -10,6 +10,7 @@ on the sample of a table profile that leads there, else on the expression itself
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.run.reference import (
     MAX_STEPS,
+    ReferenceSample,
     TaskProfiles,
     reference_trajectory,
     require_work,
@@ -120,34 +122,55 @@ def _sigma_min(A: Array) -> float:
     return float(np.linalg.svd(A, compute_uv=False).min()) if A.size else math.inf
 
 
-def _unit(A: Array) -> Array:
-    """A scaled to unit Frobenius norm (a zero matrix stays zero: its σ_min is 0)."""
-    norm = float(np.linalg.norm(A))
-    return A / norm if norm > 0 else A
+def _sigma_min_each(A: Array) -> Array:
+    """σ_min of each matrix of a stack (N, r, c) [inf for an empty one]."""
+    if not A.shape[1] or not A.shape[2]:
+        return np.full(len(A), math.inf)
+    return np.asarray(np.linalg.svd(A, compute_uv=False)[:, -1], dtype=float)
 
 
-def _rel(A: Array, *factors: Array) -> float:
-    scale = math.prod(max(float(np.linalg.norm(f)), 1e-300) for f in factors)
-    return float(np.linalg.norm(A)) / scale if A.size else 0.0
+def _norms(A: Array) -> Array:
+    return np.asarray(np.linalg.norm(A, axis=(1, 2)), dtype=float)
 
 
-def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int, t: float) -> None:
-    """Reciprocity (9), (19), ranks and B_E > 0 at one sample."""
-    T_K, T_D = env.T[:, :k], env.T[:, k:]
-    if env.Y_R.size:
-        tracker.update("reciprocity_T_YR", _rel(env.T.T @ env.Y_R, env.T, env.Y_R), t)
-        tracker.update("sigma_min_YR", _sigma_min(env.Y_R), t)
-    if env.Y_A.size:
+def _rel_each(A: Array, *factors: Array) -> Array:
+    """‖A‖ / Π‖fᵢ‖ of each matrix of a stack (Frobenius norms)."""
+    if not A.shape[1] or not A.shape[2]:
+        return np.zeros(len(A))
+    scale = np.prod([np.maximum(_norms(f), 1e-300) for f in factors], axis=0)
+    return _norms(A) / scale
+
+
+def _unit_each(A: Array) -> Array:
+    """Each matrix of a stack scaled to unit norm (a zero matrix stays zero: its σ_min is 0)."""
+    norms = _norms(A)[:, None, None]
+    return np.divide(A, norms, out=np.zeros_like(A), where=norms > 0)
+
+
+def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int,
+                       times: Array) -> None:
+    """Reciprocity (9), (19), ranks and B_E > 0 at a block of samples: ``env`` holds the terms
+    of N states (:meth:`~hybridtask.model.environment.EnvironmentModel.terms_batch`)."""
+    T, Y_R, Y_A = env.T, env.Y_R, env.Y_A
+    Tt = np.swapaxes(T, 1, 2)
+    T_K, T_D = T[:, :, :k], T[:, :, k:]
+    if Y_R.shape[2]:
+        tracker.update_many("reciprocity_T_YR", _rel_each(Tt @ Y_R, T, Y_R), times)
+        tracker.update_many("sigma_min_YR", _sigma_min_each(Y_R), times)
+    if Y_A.shape[2]:
         if k:
-            tracker.update("reciprocity_TK_YA", _rel(T_K.T @ env.Y_A, T_K, env.Y_A), t)
-        tracker.update("sigma_min_TD_YA", _sigma_min(T_D.T @ env.Y_A), t)
-        eig = float(np.linalg.eigvalsh(0.5 * (env.B_E + env.B_E.T)).min())
-        tracker.update("BE_min_eigenvalue", eig, t)
-        if env.Y_R.size:
-            Y = np.column_stack((_unit(env.Y_A), _unit(env.Y_R)))
-            tracker.update("sigma_min_Y", _sigma_min(Y), t)
-    if env.T.size:
-        tracker.update("sigma_min_T", _sigma_min(env.T), t)
+            tracker.update_many("reciprocity_TK_YA", _rel_each(
+                np.swapaxes(T_K, 1, 2) @ Y_A, T_K, Y_A), times)
+        tracker.update_many("sigma_min_TD_YA", _sigma_min_each(np.swapaxes(T_D, 1, 2) @ Y_A),
+                            times)
+        B = env.B_E
+        tracker.update_many("BE_min_eigenvalue", np.linalg.eigvalsh(
+            0.5 * (B + np.swapaxes(B, 1, 2)))[:, 0], times)
+        if Y_R.shape[2]:
+            Y = np.concatenate((_unit_each(Y_A), _unit_each(Y_R)), axis=2)
+            tracker.update_many("sigma_min_Y", _sigma_min_each(Y), times)
+    if T.shape[2]:
+        tracker.update_many("sigma_min_T", _sigma_min_each(T), times)
 
 
 class _PathCheck:
@@ -235,46 +258,84 @@ def _check_constraints(path: _PathCheck, specs: tuple[ConstraintSpec, ...],
                              f"('{spec.expression.text}')", float(margin), t, s, sdot)
 
 
-def _check_along_task(system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                      q0: Array, path: _PathCheck) -> None:
-    env_model = system.environment
-    k = env_model.k
-    constraints = ContactConstraints(system.task.checks.constraints, env_model)
-    stride = max(1, profiles.samples // ROBOT_PATH_POINTS)
-    q = q0.copy()
-    robot = system.robot
-    for i, ref in enumerate(reference_trajectory(profiles, env_model)):
-        path.add(ref.t, ref.s, ref.sdot)
-        env = env_model.terms(ref.s, ref.sdot)
-        environment_checks(tracker, env, k, ref.t)
-        both = [j for j, m in enumerate(profiles.modes) if m == "both"]
-        for j in both:
-            mismatch = abs(ref.lambda_A[j] - ref.lambda_A_profile[j])
-            tracker.update("mode_mismatch", mismatch, ref.t,
-                           f"{env_model.names_D[j]} (λ from (36) {ref.lambda_A[j]:.6g}, "
-                           f"profile {ref.lambda_A_profile[j]:.6g})")
-        margins = constraints.margins(ref.s, ref.sdot, ref.lambda_A, ref.lambda_R)
-        _check_constraints(path, system.task.checks.constraints, margins, ref.t, ref.s,
-                           ref.sdot)
-        for name, margin in zip(constraints.names, margins, strict=True):
-            tracker.update(name, float(margin), ref.t)
-        if i % stride == 0 or i == profiles.samples - 1:
-            ik = robot.inverse_kinematics(system.environment_pose(ref.s), q)
-            q = ik.q
-            tracker.update("path_ik_residual", ik.residual, ref.t)
-            margins = np.minimum(q - robot.lower, robot.upper - q)
-            worst = int(np.argmin(margins))
-            tracker.update("joint_limit_margin", float(margins[worst]), ref.t,
-                           f"joint {robot.joint_names[worst]}")
-            rt = robot.terms(q, np.zeros(robot.n))
-            tracker.update("sigma_min_J", _sigma_min(rt.J), ref.t)
-            try:
-                jam = jamming(rt, env, coupled_terms(rt, env, k))
-            except np.linalg.LinAlgError:  # B or B_E singular here: Q is not defined
-                jam = Jamming(0.0, math.inf)
-            if env.Y_R.size:
-                tracker.update("sigma_min_JtYR", jam.sigma_min_JtYR, ref.t)
-            tracker.update("cond_Q", jam.cond_Q, ref.t)
+def _mismatch_detail(name: str, lam: Array, profile: Array, i: int) -> str:
+    return f"{name} (λ from (36) {lam[i]:.6g}, profile {profile[i]:.6g})"
+
+
+_BLOCK = 1024  # samples of the desired trajectory whose checks are computed together
+
+
+class _Walk:
+    """The desired trajectory, sample by sample: its checks are computed a block at a time;
+    the robot's (inverse kinematics, σ_min(J), jamming, cond(Q)) at every ``stride``-th."""
+
+    def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
+                 path: _PathCheck, q0: Array | None) -> None:
+        self.system, self.tracker, self.path, self.q = system, tracker, path, q0
+        self.constraints = ContactConstraints(system.task.checks.constraints,
+                                              system.environment)
+        self.both = [j for j, m in enumerate(profiles.modes) if m == "both"]
+        self.stride = max(1, profiles.samples // ROBOT_PATH_POINTS)
+        self.last = profiles.samples - 1
+        self.block: list[tuple[int, ReferenceSample]] = []
+
+    def add(self, i: int, ref: ReferenceSample) -> None:
+        """Sample i of the trajectory."""
+        self.path.add(ref.t, ref.s, ref.sdot)
+        self.block.append((i, ref))
+        if len(self.block) == _BLOCK:
+            self.flush()
+
+    def flush(self) -> None:
+        """The checks of the samples added since the last flush."""
+        if not self.block:
+            return
+        block, self.block = self.block, []
+        env_model, tracker = self.system.environment, self.tracker
+        refs = [ref for _, ref in block]
+        times = np.array([ref.t for ref in refs])
+        terms = env_model.terms_batch(np.array([r.s for r in refs]),
+                                      np.array([r.sdot for r in refs]))
+        environment_checks(tracker, terms, env_model.k, times)
+        for j in self.both:
+            lam = np.array([r.lambda_A[j] for r in refs])
+            profile = np.array([r.lambda_A_profile[j] for r in refs])
+            tracker.update_many("mode_mismatch", np.abs(lam - profile), times,
+                                functools.partial(_mismatch_detail, env_model.names_D[j], lam,
+                                                  profile))
+        specs = self.system.task.checks.constraints
+        for ref in refs if specs else ():
+            margins = self.constraints.margins(ref.s, ref.sdot, ref.lambda_A, ref.lambda_R)
+            _check_constraints(self.path, specs, margins, ref.t, ref.s, ref.sdot)
+            for name, margin in zip(self.constraints.names, margins, strict=True):
+                tracker.update(name, float(margin), ref.t)
+        if self.q is None:
+            return
+        for b, (i, ref) in enumerate(block):
+            if i % self.stride == 0 or i == self.last:
+                self._robot(ref, EnvironmentTerms(*(field[b] for field in terms)))
+
+    def _robot(self, ref: ReferenceSample, env: EnvironmentTerms) -> None:
+        """Reachability, joint limits, σ_min(J) and jamming at one sample, by IK."""
+        system, tracker = self.system, self.tracker
+        robot, k = system.robot, system.environment.k
+        assert self.q is not None
+        ik = robot.inverse_kinematics(system.environment_pose(ref.s), self.q)
+        self.q = q = ik.q
+        tracker.update("path_ik_residual", ik.residual, ref.t)
+        margins = np.minimum(q - robot.lower, robot.upper - q)
+        worst = int(np.argmin(margins))
+        tracker.update("joint_limit_margin", float(margins[worst]), ref.t,
+                       f"joint {robot.joint_names[worst]}")
+        rt = robot.terms(q, np.zeros(robot.n))
+        tracker.update("sigma_min_J", _sigma_min(rt.J), ref.t)
+        try:
+            jam = jamming(rt, env, coupled_terms(rt, env, k))
+        except np.linalg.LinAlgError:  # B or B_E singular here: Q is not defined
+            jam = Jamming(0.0, math.inf)
+        if env.Y_R.size:
+            tracker.update("sigma_min_JtYR", jam.sigma_min_JtYR, ref.t)
+        tracker.update("cond_Q", jam.cond_Q, ref.t)
 
 
 def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> ValidationReport:
@@ -299,21 +360,21 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     tracker.update("initial_velocity_residual", init.velocity_residual, 0.0)
     tracker.update("coupling_residual", system.coupling_residual(rt, et), 0.0)
     jam = jamming(rt, et, terms.coupled)
-    environment_checks(tracker, et, env_model.k, 0.0)
+    environment_checks(tracker, env_model.terms_batch(init.s[None], init.sdot[None]),
+                       env_model.k, np.zeros(1))
     ratio = damping_sample_ratio(rt.B, system, profiles.rate)
     tracker.update("damping_sample_ratio", ratio, 0.0,
                    DAMPING_HINT if ratio > tracker.tolerances["damping_sample_ratio"] else "")
     path = _PathCheck(task, env_model, profiles.rate)
     try:
-        if init.converged:
-            _check_along_task(system, profiles, tracker, init.q, path)
-        else:
-            for ref in reference_trajectory(profiles, env_model):
-                path.add(ref.t, ref.s, ref.sdot)
-                environment_checks(tracker, env_model.terms(ref.s, ref.sdot), env_model.k, ref.t)
+        walk = _Walk(system, profiles, tracker, path, init.q if init.converged else None)
+        for i, ref in enumerate(reference_trajectory(profiles, env_model)):
+            walk.add(i, ref)
+        walk.flush()
         path.flush()
         tracker.update("environment_solvable", 1.0, None)
     except SingularEnvironmentError as e:
+        walk.flush()
         path.flush()
         tracker.update("environment_solvable", 0.0, e.time, e.detail)
     except NonFiniteError as e:

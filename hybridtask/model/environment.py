@@ -204,6 +204,7 @@ class EnvironmentModel:
             [ca.densify(ca.vertcat(self._K_E, self._P_E, self._dissipated_power))],
         )
         self._terms_eval = BufferedFunction(self._terms_fn)
+        self._terms_batches: dict[int, BufferedFunction] = {}
         self._energy_eval = BufferedFunction(self._energy_fn)
 
     # -- construction -------------------------------------------------------------------------
@@ -410,6 +411,28 @@ class EnvironmentModel:
         for j, (rows, cols) in enumerate(self._shapes):
             block = flat[i:i + rows * cols]
             out.append(block if j in _VECTORS else block.reshape((rows, cols), order="F"))
+            i += rows * cols
+        return EnvironmentTerms(*out)
+
+    def terms_batch(self, s: ArrayLike, sdot: ArrayLike) -> EnvironmentTerms:
+        """:meth:`terms` at N states at once: ``s``, ``sdot`` are (N, e); every field gets a
+        leading axis of N (one evaluation of the compiled function over the N states)."""
+        S = np.atleast_2d(np.asarray(s, dtype=float))
+        n = len(S)
+        if n not in self._terms_batches:
+            self._terms_batches[n] = BufferedFunction(self._terms_fn.map(n))
+        x = np.vstack((S.T, np.atleast_2d(np.asarray(sdot, dtype=float)).T,
+                       np.repeat(self.p_values[:, None], n, axis=1)))
+        flat = self._terms_batches[n](x).reshape((n, -1))  # one state a row
+        bad = np.flatnonzero(~np.isfinite(flat).all(axis=1))
+        if bad.size:
+            i = int(bad[0])
+            self._raise_not_finite(flat[i], S[i], x[self.e:2 * self.e, i])
+        out, i = [], 0
+        for j, (rows, cols) in enumerate(self._shapes):
+            block = flat[:, i:i + rows * cols]
+            out.append(block if j in _VECTORS else
+                       block.reshape((n, cols, rows)).transpose(0, 2, 1))  # column-major
             i += rows * cols
         return EnvironmentTerms(*out)
 

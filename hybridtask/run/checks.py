@@ -8,9 +8,13 @@ its worst value over the samples and the time of that worst value.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
 
 from hybridtask.errors import Location, UnknownNameError
 
@@ -147,6 +151,24 @@ class CheckTracker:
             self._worst[name] = (float(value), t, str(detail))
         if first:
             self._first_failure[name] = (t, str(detail))
+
+    def update_many(self, name: str, values: ArrayLike, times: ArrayLike,
+                    detail: Callable[[int], str] | None = None) -> None:
+        """:meth:`update` for a block of values in time order, in one pass: only the block's
+        worst value and its first failure are recorded; ``detail(i)`` describes sample i."""
+        v = np.asarray(values, dtype=float)
+        if not v.size:
+            return
+        nan = np.isnan(v)
+        high = self._bound(name) == "max"
+        worst = int(np.argmax(nan)) if nan.any() else int(np.argmax(v) if high else np.argmin(v))
+        tol = self.tolerances[name]
+        fails = nan | (v > tol if high else v < tol)
+        picked = {worst} | ({int(np.argmax(fails))} if fails.any() else set())
+        t = np.asarray(times, dtype=float)
+        for i in sorted(picked):
+            self.update(name, float(v[i]), float(t[i]),
+                        "" if detail is None else functools.partial(detail, i))
 
     def results(self) -> list[CheckResult]:
         """Every recorded check with pass/fail, in the order first recorded."""
