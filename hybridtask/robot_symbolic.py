@@ -27,8 +27,9 @@ matrices and axes within 1e-15 of 0 or ±1 (e.g. cos(π/2) from a URDF ``rpy``) 
 0 or ±1, and inertia-tensor entries below 1e-15 of the tensor's largest one to 0; that changes
 nothing beyond the rounding of Pinocchio's own arithmetic.
 
-:func:`compiled_function` optionally turns a CasADi function into C, compiles it with gcc into a
-shared library cached under ``~/.cache/hybridtask/`` and loads it with ``ca.external``.
+:func:`compiled_functions` optionally turns CasADi functions into C, compiles them with gcc
+(in parallel) into shared libraries cached under ``~/.cache/hybridtask/`` and loads them with
+``ca.external``.
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ import shutil
 import subprocess
 import tempfile
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, NamedTuple
@@ -52,7 +55,9 @@ from numpy.typing import ArrayLike
 __all__ = [
     "SUPPORTED_JOINTS",
     "SymbolicRobotTerms",
+    "build_phases",
     "compiled_function",
+    "compiled_functions",
     "symbolic_robot_function",
     "symbolic_robot_terms",
 ]
@@ -612,7 +617,33 @@ def symbolic_robot_function(
 
 # ----------------------------------------------------------------------------- C code generation
 
-_CFLAGS = ("-O2", "-shared", "-fPIC")
+# -O1, not -O2: gcc spends most of its time allocating registers in the long straight-line
+# code CasADi writes; -O1 builds the fused sample kernels of the built-in tasks in 25 % less
+# CPU time and they run as fast (benchmarks/bench_startup.py --cold measures both).
+_CFLAGS = ("-O1", "-shared", "-fPIC")
+# A gcc run longer than this is stuck, not slow: the largest kernel of the built-in tasks
+# (crank_free_knob_arm7's RK4 step) compiles in a few seconds.
+MAX_GCC_SECONDS = 600.0
+
+Phase = Callable[[str], None]
+_phase: ContextVar[Phase | None] = ContextVar("hybridtask_build_phase", default=None)
+
+
+@contextmanager
+def build_phases(callback: Phase) -> Iterator[None]:
+    """In the block, :func:`compiled_functions` tells ``callback`` what it is doing:
+    ``"generating code"``, then ``"compiling with gcc"`` when a library is not cached."""
+    token = _phase.set(callback)
+    try:
+        yield
+    finally:
+        _phase.reset(token)
+
+
+def _report(phase: str) -> None:
+    callback = _phase.get()
+    if callback is not None:
+        callback(phase)
 
 
 def _cache_dir() -> Path:
@@ -620,19 +651,25 @@ def _cache_dir() -> Path:
     return Path(root) / "hybridtask"
 
 
-def compiled_function(
-    fn: ca.Function, *, cache_dir: str | Path | None = None, _retry: bool = True
-) -> ca.Function:
-    """``fn`` as compiled C (gcc ``-O2 -shared -fPIC``), loaded with ``ca.external``.
+def _jobs() -> int:
+    """How many gcc may run at once: one per core this process may use."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
 
-    The generated C source fully determines the library, so the library is cached under
-    ``~/.cache/hybridtask/`` (or ``cache_dir``) by a SHA-256 of the source, the compiler flags and
-    CasADi's version: the same model compiles once. Without gcc, or if compiling fails (with a
-    warning), ``fn`` itself is returned (CasADi's SX virtual machine evaluates it).
-    """
-    gcc = shutil.which("gcc")
-    if gcc is None:
-        return fn
+
+@dataclass(frozen=True, slots=True)
+class _Build:
+    """A function, its generated C source and the cache entry that source names."""
+
+    fn: ca.Function
+    source: str
+    library: Path
+
+
+def _generate(fn: ca.Function, folder: Path) -> _Build:
+    """C source of ``fn``; the library is named by a SHA-256 of the source, the compiler
+    flags and CasADi's version, so a different model never finds a wrong binary."""
     name = fn.name()
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     generator.add(fn)
@@ -640,38 +677,117 @@ def compiled_function(
     key = hashlib.sha256(
         "\0".join((source, " ".join(_CFLAGS), ca.CasadiMeta.version())).encode("utf-8")
     ).hexdigest()[:24]
-    folder = Path(cache_dir) if cache_dir is not None else _cache_dir()
-    library = folder / f"{name}_{key}.so"
-    if not library.is_file():
+    return _Build(fn, source, folder / f"{name}_{key}.so")
+
+
+def _gcc_all(gcc: str, builds: Sequence[_Build], folder: Path) -> dict[Path, str]:
+    """Compile the builds, :func:`_jobs` at a time, each library renamed into ``folder`` when
+    it is complete (atomic: concurrent builders agree on the content); why each failed."""
+    folder.mkdir(parents=True, exist_ok=True)
+    failed: dict[Path, str] = {}
+    running: list[tuple[subprocess.Popen[bytes], _Build, Path, Path]] = []
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                c_file = Path(tmp) / f"{name}.c"
-                c_file.write_text(source, encoding="utf-8")
-                so_file = Path(tmp) / f"{name}.so"
-                subprocess.run(
-                    [gcc, *_CFLAGS, str(c_file), "-o", str(so_file)],
-                    check=True,
-                    capture_output=True,
-                    text=True,
-                    timeout=600,
-                )
-                os.replace(so_file, library)  # atomic: concurrent builders agree on the content
-        except (OSError, subprocess.SubprocessError) as e:
-            detail = getattr(e, "stderr", "") or str(e)
-            warnings.warn(
-                f"compiling {name} with gcc failed, using CasADi's SX VM: {detail}",
-                RuntimeWarning,
-                stacklevel=2,
-            )
-            return fn
+            for i, build in enumerate(builds):
+                c_file, so_file, log = (Path(tmp) / f"{i}.{ext}" for ext in ("c", "so", "log"))
+                c_file.write_text(build.source, encoding="utf-8")
+                with log.open("wb") as stderr:  # a file, not a pipe: gcc never blocks on it
+                    process = subprocess.Popen([gcc, *_CFLAGS, str(c_file), "-o", str(so_file)],
+                                               stdin=subprocess.DEVNULL,
+                                               stdout=subprocess.DEVNULL, stderr=stderr)
+                running.append((process, build, so_file, log))
+                if len(running) >= _jobs():
+                    _wait_first(running, folder, failed)
+            while running:
+                _wait_first(running, folder, failed)
+        finally:
+            for process, *_ in running:  # interrupted: no gcc outlives the call
+                process.kill()
+                process.wait()
+    return failed
+
+
+def _wait_first(running: list[tuple[subprocess.Popen[bytes], _Build, Path, Path]],
+                folder: Path, failed: dict[Path, str]) -> None:
+    """Wait for the oldest gcc still running; install its library or record why it failed."""
+    process, build, so_file, log = running[0]
     try:
-        return ca.external(name, str(library))
-    except RuntimeError as e:  # e.g. a damaged cache entry: rebuild it once
-        if _retry:
-            library.unlink(missing_ok=True)
-            return compiled_function(fn, cache_dir=folder, _retry=False)
-        warnings.warn(
-            f"loading {library} failed, using CasADi's SX VM: {e}", RuntimeWarning, stacklevel=2
-        )
-        return fn
+        code = process.wait(timeout=MAX_GCC_SECONDS)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        failed[build.library] = f"gcc took more than {MAX_GCC_SECONDS:g} s"
+    else:
+        if code == 0:
+            os.replace(so_file, build.library)
+        else:
+            failed[build.library] = log.read_text(errors="replace") or f"gcc exit code {code}"
+    running.pop(0)
+
+
+def compiled_function(fn: ca.Function, *, cache_dir: str | Path | None = None) -> ca.Function:
+    """``fn`` as compiled C, loaded with ``ca.external``: see :func:`compiled_functions`."""
+    return compiled_functions([fn], cache_dir=cache_dir)[0]
+
+
+def compiled_functions(fns: Sequence[ca.Function], *, cache_dir: str | Path | None = None
+                       ) -> list[ca.Function]:
+    """Each function as compiled C (gcc ``-O1 -shared -fPIC``), loaded with ``ca.external``.
+
+    The generated C source fully determines the library, so the library is cached under
+    ``~/.cache/hybridtask/`` (or ``cache_dir``) by a SHA-256 of the source, the compiler flags and
+    CasADi's version: the same model compiles once. The libraries not cached are compiled in
+    parallel, one gcc per core. Without gcc, or for a function whose compiling fails (with a
+    warning), the function itself is returned (CasADi's SX virtual machine evaluates it).
+    """
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        return list(fns)
+    folder = Path(cache_dir) if cache_dir is not None else _cache_dir()
+    _report("generating code")
+    builds = [_generate(fn, folder) for fn in fns]
+    failed = _compile_missing(gcc, [b for b in builds if not b.library.is_file()], folder)
+    out = []
+    for build in builds:
+        if build.library in failed:
+            out.append(_fallback(build, f"compiling with gcc failed: {failed[build.library]}"))
+            continue
+        try:
+            out.append(ca.external(build.fn.name(), str(build.library)))
+        except RuntimeError:  # e.g. a damaged cache entry: rebuild it once
+            out.append(_rebuilt(gcc, build, folder))
+    return out
+
+
+def _compile_missing(gcc: str, builds: list[_Build], folder: Path) -> dict[Path, str]:
+    """:func:`_gcc_all` for the builds not cached; a cache folder that cannot be written is a
+    failure of every build, not an error."""
+    if not builds:
+        return {}
+    _report("compiling with gcc")
+    try:
+        return _gcc_all(gcc, builds, folder)
+    except OSError as e:
+        return {b.library: str(e) for b in builds}
+
+
+def _rebuilt(gcc: str, build: _Build, folder: Path) -> ca.Function:
+    """The function from a fresh build of its library, which failed to load."""
+    try:
+        build.library.unlink(missing_ok=True)
+    except OSError as e:
+        return _fallback(build, f"loading {build.library} failed and it cannot be removed: {e}")
+    failed = _compile_missing(gcc, [build], folder)
+    if build.library in failed:
+        return _fallback(build, f"compiling with gcc failed: {failed[build.library]}")
+    try:
+        return ca.external(build.fn.name(), str(build.library))
+    except RuntimeError as e:
+        return _fallback(build, f"loading {build.library} failed: {e}")
+
+
+def _fallback(build: _Build, why: str) -> ca.Function:
+    """The uncompiled function, with a warning saying why."""
+    warnings.warn(f"{build.fn.name()}: {why}; using CasADi's SX VM", RuntimeWarning,
+                  stacklevel=3)
+    return build.fn

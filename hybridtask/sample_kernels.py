@@ -28,7 +28,7 @@ from hybridtask.buffered import BufferedFunction
 from hybridtask.coupled import ForwardDynamics
 from hybridtask.integration import State, Work
 from hybridtask.kernels import ControlKernelOutput, CoupledKernels
-from hybridtask.robot_symbolic import compiled_function, symbolic_robot_function
+from hybridtask.robot_symbolic import compiled_functions, symbolic_robot_function
 from hybridtask.system import ContactSystem
 
 __all__ = ["SampleKernels", "StepOutput"]
@@ -97,14 +97,19 @@ class SampleKernels:
 
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
-        # -- the hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks
+        # the step first: the longer to compile, it starts first when gcc runs in parallel
+        fns = [self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd)]
         if with_control:
-            self._build_control(rob, control_fn, robot_in, q, qd, s, sd, compile_c)
-        self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd, compile_c)
+            fns.append(self._build_control(rob, control_fn, robot_in, q, qd, s, sd))
+        compiled = compiled_functions(fns) if compile_c else fns
+        self._step = _Call(compiled[0], self._step_sizes)
+        if with_control:
+            self._control = _Call(compiled[1], self._control_sizes)
 
     def _build_control(self, rob: ca.Function, control_fn: ca.Function,
                        robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
-                       sd: ca.SX, compile_c: bool) -> None:
+                       sd: ca.SX) -> ca.Function:
+        """The hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks."""
         n, e, d = self.n, self.e, self.d
         extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
                  ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e),
@@ -115,13 +120,12 @@ class SampleKernels:
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
-        fn = ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra)],
-                         [ca.densify(ca.vertcat(*outs))], {"cse": True})
-        self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
+        return ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra)],
+                           [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
     def _build_step(self, rob: ca.Function, env_fn: ca.Function, forward_fn: ca.Function,
                     robot_in: Callable[..., list[ca.SX]], D: ca.DM, q: ca.SX, qd: ca.SX,
-                    s: ca.SX, sd: ca.SX, compile_c: bool) -> None:
+                    s: ca.SX, sd: ca.SX) -> ca.Function:
         """One RK4 step with u held, its work terms, the coupling restored."""
         n, e, k = self.n, self.e, self.k
         u, h = ca.SX.sym("u", n), ca.SX.sym("h")
@@ -156,10 +160,8 @@ class SampleKernels:
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
         outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
-        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h)],
-                         [ca.densify(ca.vertcat(*outs))],
-                         {"cse": True})
-        self._step = _Call(compiled_function(fn) if compile_c else fn, self._step_sizes)
+        return ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h)],
+                           [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
