@@ -3,11 +3,18 @@ dynamic environment, after De Luca & Manes, *Modeling of Robots in Contact with 
 Environment*, IEEE Trans. Robotics and Automation, 1994.
 """
 
-from importlib.metadata import PackageNotFoundError, version
-
-try:
-    __version__ = version("hybridtask")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.1.0"
-
 __all__ = ["__version__"]
+
+
+def __getattr__(name: str) -> str:
+    """``__version__``, read from the installed metadata on first use (not at import)."""
+    if name != "__version__":
+        raise AttributeError(f"module 'hybridtask' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("hybridtask")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        value = "0.1.0"
+    globals()["__version__"] = value
+    return value

@@ -8,26 +8,30 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import os
 import signal
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, TypeVar
+from typing import TYPE_CHECKING, Annotated, TypeVar
 
-import numpy as np
 import typer
 from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from hybridtask import __version__
-from hybridtask.compiler import CompileResult, compile_task
 from hybridtask.errors import HybridTaskError, TaskFileError
-from hybridtask.log import summarize_log
-from hybridtask.reference import MAX_STEPS
-from hybridtask.taskfile import load_task
-from hybridtask.validate_task import ValidationReport, validate_task
+from hybridtask.limits import MAX_STEPS
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from hybridtask.compiler import CompileResult
+    from hybridtask.validate_task import ValidationReport
+
+# The library (numpy, CasADi, Pinocchio, OSQP, SciPy, mcap) is imported inside the commands
+# that use it, so that --help and --version answer without loading it.
 
 __all__ = ["app", "main"]
 
@@ -38,6 +42,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 T = TypeVar("T")
 
@@ -111,20 +116,32 @@ def _run(fn: Callable[[], T], json_out: bool = False) -> T:
 
 def _version(value: bool) -> None:
     if value:
+        from hybridtask import __version__
+
         print(f"hybridtask {__version__}")
         raise typer.Exit(0)
 
 
-@app.callback()
+def _help(ctx: typer.Context, value: bool) -> None:
+    if value:
+        print(ctx.get_help())
+        raise typer.Exit(0)
+
+
+# The group's own --help has the default False: typer's built-in one defaults to None, which
+# it coerces through pydantic (0.1 s of imports) before every subcommand, --help included.
+@app.callback(add_help_option=False)
 def _main(
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
+    _help_flag: Annotated[bool, typer.Option("--help", callback=_help, is_eager=True,
+                                             help="Show this message and exit.")] = False,
 ) -> None:
     """Hybrid force/motion tasks for robots in contact with a dynamic environment."""
 
 
 def _fmt(x: float) -> str:
-    return f"{x:.4g}" if np.isfinite(x) else str(x)
+    return f"{x:.4g}" if math.isfinite(x) else str(x)
 
 
 def _matrix(title: str, M: np.ndarray, names: tuple[str, ...]) -> Table:
@@ -154,6 +171,8 @@ def render_checks(console: Console, checks: list) -> None:
 
 def render_validation(report: ValidationReport) -> None:
     """The human summary of ``validate``."""
+    import numpy as np
+
     out = _out()
     modes = ", ".join(f"{k}: {v}" for k, v in report.modes.items()) or "none (d = 0)"
     out.print(f"[bold]{_text(report.task)}[/]  ({_text(report.path)})")
@@ -188,6 +207,8 @@ def validate(
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Check a task file: well-formed, consistent, reachable, free of jamming."""
+    from hybridtask.validate_task import validate_task
+
     report = _run(lambda: validate_task(file, max_steps=max_steps), json_out)
     if json_out:
         print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
@@ -197,16 +218,19 @@ def validate(
 
 
 class _Progress:
-    """A rich progress bar on stderr (stdout stays clean for --json)."""
+    """A rich progress bar on stderr (stdout stays clean for --json): what runs before the
+    first sample (e.g. "compiling with gcc"), then the samples done."""
 
-    def __init__(self, description: str, enabled: bool) -> None:
+    def __init__(self, description: str, enabled: bool, samples: str | None = None) -> None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         self.enabled = enabled
-        self._bar = Progress(TextColumn(description), BarColumn(), TextColumn("{task.completed}/"
-                             "{task.total} samples"), TimeRemainingColumn(), console=_err(),
-                             transient=True, disable=not enabled)
-        self._task = self._bar.add_task(description, total=None)
+        self._samples = samples or description
+        self._started = False
+        self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
+                             TextColumn("{task.fields[count]}"), TimeRemainingColumn(),
+                             console=_err(), transient=True, disable=not enabled)
+        self._task = self._bar.add_task(description, total=None, count="")
 
     def __enter__(self) -> _Progress:
         self._bar.__enter__()
@@ -215,9 +239,16 @@ class _Progress:
     def __exit__(self, *exc: object) -> None:
         self._bar.__exit__(None, None, None)
 
+    def phase(self, name: str) -> None:
+        """Show the phase before the samples start."""
+        if not self._started:
+            self._bar.update(self._task, description=name)
+
     def __call__(self, done: int, total: int) -> None:
-        if done % 50 == 0 or done == total:
-            self._bar.update(self._task, completed=done, total=total)
+        if not self._started or done % 50 == 0 or done == total:
+            self._started = True
+            self._bar.update(self._task, description=self._samples, completed=done,
+                             total=total, count=f"{done}/{total} samples")
 
 
 def render_compile(result: CompileResult) -> None:
@@ -258,8 +289,12 @@ def compile_cmd(
 
     /dev/null as the output writes no file.
     """
+    from hybridtask.compiler import compile_task
+    from hybridtask.robot_symbolic import build_phases
+
     out = output if output is not None else file.with_suffix(".mcap")
-    with _Progress("compiling", enabled=not json_out) as progress:
+    with (_Progress("compiling", enabled=not json_out, samples="compiling samples") as progress,
+          build_phases(progress.phase)):
         result = _run(lambda: compile_task(file, out, rate=rate, force=force,
                                            max_steps=max_steps, progress=progress), json_out)
     if json_out:
@@ -275,6 +310,8 @@ def inspect(
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Summarize an MCAP log: topics, samples, attachments, checks (CRCs validated)."""
+    from hybridtask.log import summarize_log
+
     summary = _run(lambda: summarize_log(file), json_out)
     if json_out:
         print(json.dumps(summary, indent=2, allow_nan=False, default=str))
@@ -350,7 +387,9 @@ def simulate(
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
     from hybridtask.report import plan_report, summary_of, write_report
+    from hybridtask.robot_symbolic import build_phases
     from hybridtask.simulator import SimulationOptions, simulate_task
+    from hybridtask.taskfile import load_task
 
     options = SimulationOptions(
         controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),
@@ -364,7 +403,8 @@ def simulate(
     log = None if plan is None else folder / "simulation.mcap"
     created = not folder.exists()
     try:
-        with _Progress("simulating", enabled=not json_out) as progress:
+        with (_Progress("simulating", enabled=not json_out) as progress,
+              build_phases(progress.phase)):
             result = _run(lambda: simulate_task(task, options, progress=progress, log=log,
                                                 force=force), json_out)
         paths = {} if plan is None else _run(lambda: write_report(result, plan), json_out)

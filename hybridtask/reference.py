@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.environment import EnvironmentModel, EnvironmentTerms
 from hybridtask.errors import Location, SingularEnvironmentError, TaskFileError
+from hybridtask.limits import MAX_STEPS
 from hybridtask.profiles import Profile, constant_profile, shape_profile
 from hybridtask.taskfile.spec import Task
 
@@ -36,10 +37,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-# The work a run may take by default, in integration steps (samples × RK4 substeps): about
-# an hour of a 1 kHz task. A longer run is an input error naming the option that raises it,
-# not a wait of hours. Every command checks it after its options are applied.
-MAX_STEPS = 4_000_000
 
 
 @dataclass(frozen=True)
