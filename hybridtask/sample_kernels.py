@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -34,6 +34,7 @@ from hybridtask.system import ContactSystem
 __all__ = ["SampleKernels", "StepOutput"]
 
 Array = NDArray[np.float64]
+Sym = TypeVar("Sym", ca.SX, ca.MX)
 
 
 class StepOutput(NamedTuple):
@@ -47,13 +48,16 @@ class StepOutput(NamedTuple):
     finite: bool  # every output finite (else the model is singular over the step)
 
 
-def _least_norm(J: ca.SX, v: ca.SX) -> ca.SX:
+def _least_norm(J: Sym, v: Sym) -> Sym:
+    if isinstance(J, ca.MX):  # solved in SX: a singular J gives inf or NaN, not an error
+        Js, vs = ca.SX.sym("J", *J.shape), ca.SX.sym("v", *v.shape)
+        return ca.Function("least_norm", [Js, vs], [_least_norm(Js, vs)])(J, v)
     if J.shape[0] == J.shape[1]:
         return ca.solve(J, v)
     return ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T), v))
 
 
-def _vee(W: ca.SX) -> ca.SX:
+def _vee(W: Sym) -> Sym:
     S = 0.5 * (W - W.T)
     return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
 
@@ -91,14 +95,18 @@ class SampleKernels:
         forward_fn = self.coupled._forward.function
         D = ca.DM(np.asarray(robot.damping, dtype=float))
 
-        def robot_in(q: ca.SX, qd: ca.SX, s: ca.SX, sd: ca.SX) -> list[ca.SX]:
+        def robot_in(q: Sym, qd: Sym, s: Sym, sd: Sym) -> list[Sym]:
             B, nv, J, Jdq, _, _ = rob(q, qd)
             return [ca.vec(B), nv, ca.vec(J), Jdq, s, sd]
 
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
-        # the step first: the longer to compile, it starts first when gcc runs in parallel
-        fns = [self._build_step(rob, env_fn, forward_fn, robot_in, D, q, qd, s, sd)]
+        # The step's graph (MX) calls the robot's and the forward dynamics' functions instead of
+        # inlining them 6 and 4 times (SX): for crank_free_knob, a third of the C code, a
+        # quarter of gcc's time, 8 % faster. The step first: the longer to compile, it starts
+        # first.
+        step_x = (ca.MX.sym("q", n), ca.MX.sym("qd", n), ca.MX.sym("s", e), ca.MX.sym("sd", e))
+        fns = [self._build_step(rob, env_fn, forward_fn, robot_in, D, *step_x)]
         if with_control:
             fns.append(self._build_control(rob, control_fn, robot_in, q, qd, s, sd))
         compiled = compiled_functions(fns) if compile_c else fns
@@ -124,13 +132,13 @@ class SampleKernels:
                            [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
     def _build_step(self, rob: ca.Function, env_fn: ca.Function, forward_fn: ca.Function,
-                    robot_in: Callable[..., list[ca.SX]], D: ca.DM, q: ca.SX, qd: ca.SX,
-                    s: ca.SX, sd: ca.SX) -> ca.Function:
+                    robot_in: Callable[..., list[ca.MX]], D: ca.DM, q: ca.MX, qd: ca.MX,
+                    s: ca.MX, sd: ca.MX) -> ca.Function:
         """One RK4 step with u held, its work terms, the coupling restored."""
         n, e, k = self.n, self.e, self.k
-        u, h = ca.SX.sym("u", n), ca.SX.sym("h")
+        u, h = ca.MX.sym("u", n), ca.MX.sym("h")
 
-        def stage(xq: ca.SX, xqd: ca.SX, xs: ca.SX, xsd: ca.SX) -> tuple[ca.SX, ...]:
+        def stage(xq: ca.MX, xqd: ca.MX, xs: ca.MX, xsd: ca.MX) -> tuple[ca.MX, ...]:
             out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd), u))
             qdd, sdd = out[:n], out[n:n + e]
             lam = out[n + e:n + e + 6 - k]

@@ -249,3 +249,19 @@ def test_sigterm_during_gcc_leaves_no_process_and_no_temporary(tmp_path: Path) -
         with pytest.raises(ProcessLookupError):
             os.kill(int(pid), 0)
     assert list((cache / "hybridtask").iterdir()) == []
+
+
+def test_the_steps_least_norm_solve_of_a_singular_matrix_is_inf_not_an_error() -> None:
+    """The step's graph is MX, whose own solve raises on a singular matrix; it must not."""
+    import casadi as ca
+    import numpy as np
+
+    from hybridtask.sample_kernels import _least_norm
+
+    for rows in (2, 1):  # square, and wide (J Jᵀ solved)
+        J, v = ca.MX.sym("J", rows, 2), ca.MX.sym("v", rows)
+        fn = ca.Function("f", [J, v], [_least_norm(J, v)])
+        out = np.array(fn(np.zeros((rows, 2)), np.ones(rows))).ravel()
+        assert not np.isfinite(out).all()
+        good = np.array(fn(np.eye(rows, 2) * 2.0, np.ones(rows))).ravel()
+        np.testing.assert_allclose(good, [0.5, 0.5][:rows] + [0.0] * (2 - rows))
