@@ -8,19 +8,21 @@ With ``--cold`` it times instead the first ``compile`` of a task (default
 ``XDG_CACHE_HOME``), each run in a fresh interpreter, split into
 
 - code generation: CasADi writing the C source of the fused kernels [s];
-- gcc: compiling the libraries not cached [s, wall];
+- gcc: compiling the libraries not cached [s, wall], and the CPU time of the gcc processes
+  (the work; it does not depend on what else runs on the machine);
 - the rest: loading the task, building the symbolic functions, the samples [s];
 
 then the warm compile (the same cache again) and each kernel's time per call [µs] (its
 evaluation at the last state of the run, through the buffer interface, fastest of 7 × 2000).
 Each configuration of gcc flags and parallel jobs runs ``--repeats`` times, interleaved;
-the default pair is the former one (``-O2``, one gcc at a time) and the current one.
+the default pair is the former one (``-O2``, one gcc at a time) and the current one (``-O1``,
+one gcc per core).
 
 Usage::
 
     python benchmarks/bench_startup.py [--runs 15]
     python benchmarks/bench_startup.py --cold [--task tasks/crank_free_knob.yaml]
-        [--repeats 3] [--config "-O2:1" --config "-O1:0" ...]
+        [--repeats 3] [--config=-O2:1 --config=-O1:0 ...]
 
 A configuration is ``FLAGS:JOBS`` (JOBS 0: one gcc per core).
 """
@@ -43,7 +45,7 @@ DEFAULT_CONFIGS = ("-O2:1", "-O1:0")
 
 # One cold compile then one warm compile in a fresh interpreter; prints one JSON line.
 _COLD_CHILD = r"""
-import json, sys, time
+import json, resource, sys, time
 flags, jobs, task = sys.argv[1].split(), int(sys.argv[2]), sys.argv[3]
 import hybridtask.buffered as buffered
 import hybridtask.robot_symbolic as rs
@@ -52,14 +54,19 @@ from hybridtask.compiler import compile_task
 rs._CFLAGS = (*flags, "-shared", "-fPIC")
 if jobs:
     rs._jobs = lambda: jobs
-spent = {"generation": 0.0, "gcc": 0.0}
+spent = {"generation": 0.0, "gcc": 0.0, "gcc_cpu": 0.0}
+def children_cpu():
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
 def timed(key, fn):
     def wrapper(*args, **kwargs):
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), children_cpu()
         try:
             return fn(*args, **kwargs)
         finally:
             spent[key] += time.perf_counter() - start
+            if key == "gcc":
+                spent["gcc_cpu"] += children_cpu() - cpu
     return wrapper
 rs._generate = timed("generation", rs._generate)
 rs._compile_missing = timed("gcc", rs._compile_missing)
@@ -89,7 +96,8 @@ for call in calls:
             best = min(best, (time.perf_counter() - start) / 2000)
         kernels[name] = min(kernels.get(name, best), best) * 1e6
 print(json.dumps({"cold": cold, "warm": warm, "generation": first["generation"],
-                  "gcc": first["gcc"], "samples": result.samples, "kernels_us": kernels}))
+                  "gcc": first["gcc"], "gcc_cpu": first["gcc_cpu"], "samples": result.samples,
+                  "kernels_us": kernels}))
 """
 
 
@@ -140,7 +148,8 @@ def cold(task: Path, configs: list[str], repeats: int) -> None:
         flags, _, jobs = config.rpartition(":")
         print(f"  gcc {flags} jobs {jobs if jobs not in ('', '0') else 'per core'}: "
               f"cold {med('cold'):.2f} s = generation {med('generation'):.2f} s + gcc "
-              f"{med('gcc'):.2f} s + rest {rest:.2f} s; warm {med('warm'):.2f} s; {kernels}")
+              f"{med('gcc'):.2f} s (gcc CPU {med('gcc_cpu'):.2f} s) + rest {rest:.2f} s; warm "
+              f"{med('warm'):.2f} s; {kernels}")
 
 
 def main() -> None:
