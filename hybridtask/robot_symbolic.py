@@ -738,7 +738,7 @@ def compiled_functions(fns: Sequence[ca.Function], *, cache_dir: str | Path | No
     ``~/.cache/hybridtask/`` (or ``cache_dir``) by a SHA-256 of the source, the compiler flags and
     CasADi's version: the same model compiles once. The libraries not cached are compiled in
     parallel, one gcc per core. Without gcc, or for a function whose compiling fails (with a
-    warning), the function itself is returned (CasADi's SX virtual machine evaluates it).
+    warning), the function itself is returned (CasADi's virtual machine evaluates it).
     """
     gcc = shutil.which("gcc")
     if gcc is None:
@@ -788,6 +788,6 @@ def _rebuilt(gcc: str, build: _Build, folder: Path) -> ca.Function:
 
 def _fallback(build: _Build, why: str) -> ca.Function:
     """The uncompiled function, with a warning saying why."""
-    warnings.warn(f"{build.fn.name()}: {why}; using CasADi's SX VM", RuntimeWarning,
-                  stacklevel=3)
+    warnings.warn(f"{build.fn.name()}: {why}; evaluated by CasADi's virtual machine instead",
+                  RuntimeWarning, stacklevel=3)
     return build.fn

@@ -183,7 +183,8 @@ def test_a_stuck_gcc_is_killed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) 
     monkeypatch.setattr(shutil, "which", lambda _name: fake)
     monkeypatch.setattr(rs, "MAX_GCC_SECONDS", 0.5)
     fn = _square("stuck_fn")
-    with pytest.warns(RuntimeWarning, match=r"gcc took more than 0.5 s; using CasADi's SX VM"):
+    with pytest.warns(RuntimeWarning,
+                      match=r"gcc took more than 0.5 s; evaluated by CasADi's virtual machine"):
         assert rs.compiled_function(fn, cache_dir=tmp_path / "cache") is fn
     with pytest.raises(ProcessLookupError):
         os.kill(int(pid_file.read_text()), 0)
