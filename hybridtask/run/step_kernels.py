@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import casadi as ca
 import numpy as np
@@ -29,7 +29,7 @@ from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.coupled import ForwardDynamics
 from hybridtask.model.coupled_kernels import ControlKernelOutput, CoupledKernels
 from hybridtask.model.robot_terms import (
-    compiled_function,
+    compiled_functions,
     placed_robot_function,
     placement_size,
 )
@@ -39,6 +39,7 @@ from hybridtask.run.integration import State, Work
 __all__ = ["SampleKernels", "StepOutput"]
 
 Array = NDArray[np.float64]
+Sym = TypeVar("Sym", ca.SX, ca.MX)
 
 
 class StepOutput(NamedTuple):
@@ -52,13 +53,16 @@ class StepOutput(NamedTuple):
     finite: bool  # every output finite (else the model is singular over the step)
 
 
-def _least_norm(J: ca.SX, v: ca.SX) -> ca.SX:
+def _least_norm(J: Sym, v: Sym) -> Sym:
+    if isinstance(J, ca.MX):  # solved in SX: a singular J gives inf or NaN, not an error
+        Js, vs = ca.SX.sym("J", *J.shape), ca.SX.sym("v", *v.shape)
+        return ca.Function("least_norm", [Js, vs], [_least_norm(Js, vs)])(J, v)
     if J.shape[0] == J.shape[1]:
         return ca.solve(J, v)
     return ca.mtimes(J.T, ca.solve(ca.mtimes(J, J.T), v))
 
 
-def _vee(W: ca.SX) -> ca.SX:
+def _vee(W: Sym) -> Sym:
     S = 0.5 * (W - W.T)
     return ca.vertcat(S[2, 1], S[0, 2], S[1, 0])
 
@@ -93,59 +97,66 @@ class SampleKernels:
         # The task's numbers are inputs, never constants in the code: the environment's
         # parameters p, the robot's base, tool, damping and armature r.
         p, r = env.p_symbol, ca.SX.sym("placement", placement_size(n))
-        self._numbers = ca.vertcat(p, r)
+        self._n_p = int(p.numel())
         self._p = np.concatenate((env.p_values, robot.placement))
         env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol, p],
                              [sym.T, sym.position, sym.rotation])
         control_fn = self.coupled._control.function
         forward_fn = self.coupled._forward.function
-        D = r[12:12 + n]  # the joints' viscous damping (placed_robot_function's layout)
 
-        def robot_in(q: ca.SX, qd: ca.SX, s: ca.SX, sd: ca.SX) -> list[ca.SX]:
+        def robot_in(q: Sym, qd: Sym, s: Sym, sd: Sym, r: Sym) -> list[Sym]:
             B, nv, J, Jdq, _, _ = rob(q, qd, r)
             return [ca.vec(B), nv, ca.vec(J), Jdq, s, sd]
 
-        def pose(q: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        def pose(q: Sym, r: Sym) -> tuple[Sym, Sym, Sym]:
             """J and the pose (position, rotation) of C at q."""
-            _, _, J, _, position, rotation = rob(q, ca.SX.zeros(n), r)
+            _, _, J, _, position, rotation = rob(q, ca.DM.zeros(n), r)
             return J, position, rotation
 
+        # The step's graph (MX) calls the robot's and the forward dynamics' functions instead of
+        # inlining them 6 and 4 times (SX): for crank_free_knob, a third of the C code, a
+        # quarter of gcc's time, 8 % faster. The step first: the longer to compile, it starts
+        # first.
+        fns = [self._build_step(pose, env_fn, forward_fn, robot_in)]
+        if with_control:
+            fns.append(self._build_control(pose, control_fn, robot_in, p, r))
+        compiled = compiled_functions(fns) if compile_c else fns
+        self._step = _Call(compiled[0], self._step_sizes)
+        if with_control:
+            self._control = _Call(compiled[1], self._control_sizes)
+
+    def _build_control(self, pose: Callable[..., tuple[ca.SX, ca.SX, ca.SX]],
+                       control_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
+                       p: ca.SX, r: ca.SX) -> ca.Function:
+        """The hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks."""
+        n, e, d = self.n, self.e, self.d
         q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
         s, sd = ca.SX.sym("s", e), ca.SX.sym("sd", e)
-        # -- the hybrid law at (q, q̇, s, ṡ), plus J and k(q) for the checks
-        if with_control:
-            self._build_control(pose, control_fn, robot_in, q, qd, s, sd, p, compile_c)
-        self._build_step(pose, env_fn, forward_fn, robot_in, D, q, qd, s, sd, p, compile_c)
-
-    def _build_control(self, pose: Callable[[ca.SX], tuple[ca.SX, ca.SX, ca.SX]],
-                       control_fn: ca.Function,
-                       robot_in: Callable[..., list[ca.SX]], q: ca.SX, qd: ca.SX, s: ca.SX,
-                       sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
-        n, e, d = self.n, self.e, self.d
         extra = [ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym("sdd_ref", e),
                  ca.SX.sym("gains", 2), ca.SX.sym("lam_A", d), ca.SX.sym("lam_R", 6 - e)]
         w = ca.SX.sym("objective_inputs", self.coupled.objective.input_size(n))
-        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd), *extra, q, qd, w, p))
-        J0, p0, R0 = pose(q)
+        ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd, r), *extra, q, qd, w, p))
+        J0, p0, R0 = pose(q, r)
         outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
-        fn = ca.Function("hybrid_law_sample",
-                         [ca.vertcat(q, qd, s, sd, *extra, w, self._numbers)],
-                         [ca.densify(ca.vertcat(*outs))], {"cse": True})
-        self._control = _Call(compiled_function(fn) if compile_c else fn, self._control_sizes)
+        return ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, w, p, r)],
+                           [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
-    def _build_step(self, pose: Callable[[ca.SX], tuple[ca.SX, ca.SX, ca.SX]],
+    def _build_step(self, pose: Callable[..., tuple[ca.MX, ca.MX, ca.MX]],
                     env_fn: ca.Function, forward_fn: ca.Function,
-                    robot_in: Callable[..., list[ca.SX]], D: ca.SX, q: ca.SX, qd: ca.SX,
-                    s: ca.SX, sd: ca.SX, p: ca.SX, compile_c: bool) -> None:
+                    robot_in: Callable[..., list[ca.MX]]) -> ca.Function:
         """One RK4 step with u held, its work terms, the coupling restored."""
         n, e, k = self.n, self.e, self.k
-        u, h = ca.SX.sym("u", n), ca.SX.sym("h")
+        q, qd = ca.MX.sym("q", n), ca.MX.sym("qd", n)
+        s, sd = ca.MX.sym("s", e), ca.MX.sym("sd", e)
+        u, h = ca.MX.sym("u", n), ca.MX.sym("h")
+        p, r = ca.MX.sym("p", self._n_p), ca.MX.sym("placement", placement_size(n))
+        D = r[12:12 + n]  # the joints' viscous damping (placed_robot_function's layout)
 
-        def stage(xq: ca.SX, xqd: ca.SX, xs: ca.SX, xsd: ca.SX) -> tuple[ca.SX, ...]:
-            out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd), u, p))
+        def stage(xq: ca.MX, xqd: ca.MX, xs: ca.MX, xsd: ca.MX) -> tuple[ca.MX, ...]:
+            out = forward_fn(ca.vertcat(*robot_in(xq, xqd, xs, xsd, r), u, p))
             qdd, sdd = out[:n], out[n:n + e]
             lam = out[n + e:n + e + 6 - k]
             F = out[n + e + 6 - k:n + e + 12 - k]
@@ -165,19 +176,17 @@ class SampleKernels:
         sd_new = sd + h / 6 * (b1 + 2 * b2 + 2 * b3 + b4)
         work = h / 6 * (p1 + 2 * p2 + 2 * p3 + p4)
         # restore k(q) = Γ(s): one Gauss–Newton step on the world-frame pose error
-        J_new, p_k, R_k = pose(q_new)
+        J_new, p_k, R_k = pose(q_new, r)
         T_new, p_G, R_G = env_fn(s_new, sd_new, p)
         error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
         q_p = q_new + _least_norm(J_new, error)
-        J_p, _, _ = pose(q_p)
+        J_p, _, _ = pose(q_p, r)
         qd_p = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new) - ca.mtimes(J_p, qd_new))
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
         outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
-        fn = ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, self._numbers)],
-                         [ca.densify(ca.vertcat(*outs))],
-                         {"cse": True})
-        self._step = _Call(compiled_function(fn) if compile_c else fn, self._step_sizes)
+        return ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, p, r)],
+                           [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
