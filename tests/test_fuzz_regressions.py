@@ -34,7 +34,10 @@ def _variant(tmp_path: Path, name: str, old: str, new: str) -> Path:
      ("environment.lagrangian.kinetic", "B_E", "is singular")),
     ("mass_on_rail.yaml", 'kinetic: "0.5*m*s_D_dot^2"', 'kinetic: "0"', 2,
      ("environment.lagrangian.kinetic", "is singular")),
-], ids=["zero_active_column", "pose_ignores_s_D", "massless", "no_kinetic_energy"])
+    ("impedance_body.yaml", "  I: 0.004 ", "  I: 1.0e+308 ", 2,
+     ("environment.lagrangian.kinetic", "B_E", "span more than 12 decades")),
+], ids=["zero_active_column", "pose_ignores_s_D", "massless", "no_kinetic_energy",
+        "inertia_1e308"])
 def test_singular_environments(name: str, old: str, new: str, code: int,
                                words: tuple[str, ...], tmp_path: Path) -> None:
     result = cli_invoke("validate", _variant(tmp_path, name, old, new))

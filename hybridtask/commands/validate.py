@@ -165,7 +165,7 @@ def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int,
                             times)
         B = env.B_E
         tracker.update_many("BE_min_eigenvalue", np.linalg.eigvalsh(
-            0.5 * (B + np.swapaxes(B, 1, 2)))[:, 0], times)
+            0.5 * B + 0.5 * np.swapaxes(B, 1, 2))[:, 0], times)
         if Y_R.shape[2]:
             Y = np.concatenate((_unit_each(Y_A), _unit_each(Y_R)), axis=2)
             tracker.update_many("sigma_min_Y", _sigma_min_each(Y), times)

@@ -388,12 +388,18 @@ class EnvironmentModel:
         # A singular B_E leaves (14b) without a solution: refused here. An indefinite one is
         # a model that exists but is not physical: the check BE_min_eigenvalue reports it.
         B0 = np.array(ca.Function("B_E", [self._s, self._p], [B])(self.s0, self.p_values))
-        eig = np.abs(np.linalg.eigvalsh(0.5 * (B0 + B0.T)))
+        if not np.all(np.isfinite(B0)):
+            raise TaskFileError(lag.kinetic.location, "the environment's inertia B_E = "
+                                "∂²K/∂ṡ_D² overflows at the initial state: the kinetic "
+                                "energy's coefficients are too large")
+        with np.errstate(over="ignore", invalid="ignore"):
+            eig = np.abs(np.linalg.eigvalsh(0.5 * B0 + 0.5 * B0.T))  # no overflow at 1e308
         if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
             raise TaskFileError(lag.kinetic.location, "the environment's inertia B_E = "
-                                "∂²K/∂ṡ_D² is singular at the initial state (eigenvalues "
-                                f"{np.round(eig, 6).tolist()}): every dynamic coordinate needs a "
-                                "mass or an inertia in the kinetic energy")
+                                "∂²K/∂ṡ_D² is singular at the initial state, or its "
+                                "eigenvalues span more than 12 decades (eigenvalues "
+                                f"[{', '.join(f'{x:.6g}' for x in eig)}]): every dynamic "
+                                "coordinate needs a mass or an inertia in the kinetic energy")
         self._B_E = B
         self._n_E = c_E + ca.gradient(P, sD) + dR - extra
         self._K_E, self._P_E = K, P
