@@ -48,7 +48,6 @@ from hybridtask.commands.compile import compile_task
 from hybridtask.commands.simulate import SimulationOptions, simulate_task
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import build_system
-from hybridtask.run.integration import State, kernel_evaluator
 from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
@@ -210,15 +209,16 @@ def main(argv: list[str] | None = None) -> int:
     pc = PinocchioCrank.from_task_file(TASK)
     system = build_system(task)
     profiles = task_profiles(task, system.environment)
-    evaluate = kernel_evaluator(system, CoupledKernels(system.environment, system.robot.n,
-                                                       profiles.motion_mask, "min_torque"))
+    kernels = CoupledKernels(system.environment, system.robot.n, profiles.motion_mask,
+                             "min_torque")
     worst_qdd = worst_F = 0.0
     for j in np.linspace(0, len(r.t) - 1, 25).round().astype(int):
         x = np.concatenate((r.q[j], pc.sigma(r.s[j])))
         v = np.concatenate((r.qdot[j], pc.sigma(r.sdot[j])))
         tau = np.concatenate((r.u[j], [0.0, 0.0]))
         acc = pc.acceleration(x, v, tau)
-        fd, _ = evaluate(State(r.q[j], r.qdot[j], r.s[j], r.sdot[j]), r.u[j])
+        fd, _ = kernels.forward(system.robot.terms(r.q[j], r.qdot[j]), r.s[j], r.sdot[j],
+                                r.u[j])
         worst_qdd = max(worst_qdd, float(np.max(np.abs(acc[:pc.n] - fd.qddot)
                                                 / np.maximum(1.0, np.abs(fd.qddot)))))
         worst_F = max(worst_F, float(np.max(np.abs(pc.wrench() - fd.F)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+from coupled_oracle import coupled_terms
 from numpy.typing import NDArray
 
 from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
@@ -82,7 +83,7 @@ class HybridInverseDynamics:
             lam_R = lam_R + force_correction[d:]
         lam_A, sddot_D = solve_environment_mix(terms.env, k, self.motion_mask, sddot[k:], lam_A)
         sddot = np.concatenate((sddot[:k], sddot_D))
-        c = terms.coupled
+        c = coupled_terms(terms.robot, terms.env, k)
         rhs = c.Q @ np.concatenate((lam_A, lam_R, sddot[:k])) - c.m
         F = terms.env.Y_A @ lam_A + terms.env.Y_R @ lam_R
         W, u_ref = self._objective(q, qdot, terms, F)

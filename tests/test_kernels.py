@@ -6,14 +6,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import load_builtin
+from coupled_oracle import forward_dynamics
 from helpers import consistent_state
+from integration_oracle import kernel_evaluator, numpy_evaluator, zoh_step
 from law_oracle import Gains, HybridInverseDynamics
 
-from hybridtask.model.coupled import forward_dynamics
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import build_system
-from hybridtask.run.integration import State, kernel_evaluator, numpy_evaluator, zoh_step
 from hybridtask.run.reference import ReferenceSample, task_profiles
+from hybridtask.run.state import State
 
 TASKS = ["crank_free_knob", "crank_fixed_knob", "mass_on_rail", "drawer_friction",
          "impedance_body", "table_slide", "door_closer"]
@@ -40,7 +41,7 @@ def test_kernels_equal_numpy(name: str, objective: str) -> None:
         terms = system.terms(q, qd, s, sd)
         u = rng.uniform(-0.2, 0.2, robot.n) * robot.effort_limit
         fd, power = kernels.forward(terms.robot, s, sd, u)
-        expected = forward_dynamics(terms.robot, terms.env, system.k, u, terms.coupled)
+        expected = forward_dynamics(terms.robot, terms.env, system.k, u)
         for a, b in zip(fd, expected, strict=True):
             assert _rel(a, b) <= 1e-10
         v_F = (terms.env.T @ sd) @ expected.F  # (20): power into the environment

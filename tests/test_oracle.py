@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from coupled_oracle import forward_dynamics
 
-from hybridtask.model.coupled import forward_dynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.taskfile import load_task
 

@@ -10,13 +10,13 @@ import casadi as ca
 import numpy as np
 import pytest
 from conftest import load_builtin
+from coupled_oracle import forward_dynamics
 from helpers import with_parameters
 
 from hybridtask.model import robot_terms
-from hybridtask.model.coupled import forward_dynamics
 from hybridtask.model.system import build_system
-from hybridtask.run.integration import State
 from hybridtask.run.reference import task_profiles
+from hybridtask.run.state import State
 from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile.spec import Task, Transform
 
@@ -78,7 +78,7 @@ def test_the_numbers_given_are_the_numbers_used() -> None:
     x = State(init.q, init.qdot, init.s, init.sdot)
     u = np.linspace(-3.0, 3.0, system.robot.n)  # type: ignore[attr-defined]
     st = system.terms(*x)  # type: ignore[attr-defined]
-    expected = forward_dynamics(st.robot, st.env, system.k, u, st.coupled)  # type: ignore[attr-defined]
+    expected = forward_dynamics(st.robot, st.env, system.k, u)  # type: ignore[attr-defined]
     got = fused.step(x, u, 1e-3).start
     for a, b in zip(got, expected, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-10)

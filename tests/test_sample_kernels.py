@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 from conftest import load_builtin
 from helpers import consistent_state
+from integration_oracle import kernel_evaluator, project, zoh_step
 
 from hybridtask.model.system import build_system
-from hybridtask.run.integration import State, kernel_evaluator, project, zoh_step
 from hybridtask.run.reference import task_profiles
+from hybridtask.run.state import State
 from hybridtask.run.step_kernels import SampleKernels
 
 TASKS = ["crank_free_knob", "crank_free_knob_arm7", "mass_on_rail", "drawer_friction",

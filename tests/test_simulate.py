@@ -37,6 +37,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from integration_oracle import kernel_evaluator
 from typer.testing import CliRunner
 
 from hybridtask.cli import app
@@ -52,8 +53,8 @@ from hybridtask.errors import TaskFileError
 from hybridtask.log import log_arrays, read_log
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import build_system
-from hybridtask.run.integration import State, kernel_evaluator
 from hybridtask.run.reference import task_profiles
+from hybridtask.run.state import State
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 

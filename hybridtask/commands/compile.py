@@ -27,12 +27,10 @@ from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
 from hybridtask.errors import HybridTaskError
 from hybridtask.log import McapLogWriter
 from hybridtask.model.constraints import ContactConstraints
-from hybridtask.model.coupled import ForwardDynamics
-from hybridtask.model.coupled_kernels import ControlKernelOutput
+from hybridtask.model.coupled_kernels import ControlKernelOutput, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
-from hybridtask.run.integration import State, Work
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -42,6 +40,7 @@ from hybridtask.run.reference import (
     retimed,
     task_profiles,
 )
+from hybridtask.run.state import State, Work
 from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task

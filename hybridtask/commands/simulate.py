@@ -34,11 +34,10 @@ from hybridtask.commands.compile import (
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import McapLogWriter, read_log
-from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
-from hybridtask.run.integration import State, kernel_evaluator, zoh_step
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -48,6 +47,7 @@ from hybridtask.run.reference import (
     retimed,
     task_profiles,
 )
+from hybridtask.run.state import State
 from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
@@ -277,26 +277,22 @@ class _Plant:
                                     f"positive definite at s₀ (smallest eigenvalue {eig:.3g}) "
                                     f"after --set/--scale of {', '.join(changed) or 'nothing'}")
         self.x0 = State(init.q, init.qdot, init.s, init.sdot)
-        kernels = CoupledKernels(env, system.robot.n, profiles.motion_mask, "min_torque")
-        self.evaluate = kernel_evaluator(system, kernels)
-        self.fused = (SampleKernels(system, profiles.motion_mask, "min_torque",
-                                    with_control=False) if options.drift_control else None)
+        self.kernels = CoupledKernels(env, system.robot.n, profiles.motion_mask, "min_torque")
+        self.fused = SampleKernels(system, profiles.motion_mask, "min_torque",
+                                   with_control=False, drift_control=options.drift_control)
+
+    def evaluate(self, x: State, u: Array) -> tuple[ForwardDynamics, Array]:
+        """The plant's forward dynamics (26)–(29) at x under u, and its powers [W]."""
+        return self.kernels.forward(self.system.robot.terms(x.q, x.qdot), x.s, x.sdot, u)
 
     def advance(self, x: State, u: Array, h: float) -> tuple[State, Array, float]:
         """``substeps`` RK4 steps over h [s]: the new state, their work, the last drift."""
         hs = h / self.options.substeps
         work, coupling = np.zeros(4), 0.0
-        robot, env = self.system.robot, self.system.environment
-        for _ in range(self.options.substeps):
-            if self.fused is not None:  # RK4 step and drift control in one compiled call
-                out = self.fused.step(x, u, hs)
-                x, step_work, coupling = out.state, out.work, out.drift
-            else:
-                step = zoh_step(self.evaluate, x, u, hs)
-                x, step_work = step.state, step.work
-                coupling = self.system.coupling_residual(robot.terms(x.q, x.qdot),
-                                                         env.terms(x.s, x.sdot))
-            work += np.array(step_work)
+        for _ in range(self.options.substeps):  # RK4 step (and drift control): one call
+            out = self.fused.step(x, u, hs)
+            x, coupling = out.state, out.drift
+            work += np.array(out.work)
         return x, work, coupling
 
 

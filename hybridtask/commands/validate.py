@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 
 from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
 from hybridtask.model.constraints import ContactConstraints
-from hybridtask.model.coupled import Jamming, coupled_terms, jamming, rank_J_T
+from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.environment import (
     MAX_CHECK_SAMPLES,
     NON_FINITE_HINT,
@@ -258,6 +258,13 @@ def _check_constraints(path: _PathCheck, specs: tuple[ConstraintSpec, ...],
                              f"('{spec.expression.text}')", float(margin), t, s, sdot)
 
 
+def _jamming(J: Array, Y_R: Array, Q: Array) -> tuple[float, float]:
+    """σ_min(JᵀY_R) (Remark 7: jamming where it vanishes) and cond(Q) (inf where Q is not
+    defined: B or B_E singular)."""
+    cond = float(np.linalg.cond(Q)) if np.all(np.isfinite(Q)) else math.inf
+    return _sigma_min(J.T @ Y_R), cond
+
+
 def _mismatch_detail(name: str, lam: Array, profile: Array, i: int) -> str:
     return f"{name} (λ from (36) {lam[i]:.6g}, profile {profile[i]:.6g})"
 
@@ -272,6 +279,8 @@ class _Walk:
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
                  path: _PathCheck, q0: Array | None) -> None:
         self.system, self.tracker, self.path, self.q = system, tracker, path, q0
+        self.kernels = CoupledKernels(system.environment, system.robot.n, profiles.motion_mask,
+                                      "min_torque")
         self.constraints = ContactConstraints(system.task.checks.constraints,
                                               system.environment)
         self.both = [j for j, m in enumerate(profiles.modes) if m == "both"]
@@ -318,7 +327,7 @@ class _Walk:
     def _robot(self, ref: ReferenceSample, env: EnvironmentTerms) -> None:
         """Reachability, joint limits, σ_min(J) and jamming at one sample, by IK."""
         system, tracker = self.system, self.tracker
-        robot, k = system.robot, system.environment.k
+        robot = system.robot
         assert self.q is not None
         ik = robot.inverse_kinematics(system.environment_pose(ref.s), self.q)
         self.q = q = ik.q
@@ -329,13 +338,10 @@ class _Walk:
                        f"joint {robot.joint_names[worst]}")
         rt = robot.terms(q, np.zeros(robot.n))
         tracker.update("sigma_min_J", _sigma_min(rt.J), ref.t)
-        try:
-            jam = jamming(rt, env, coupled_terms(rt, env, k))
-        except np.linalg.LinAlgError:  # B or B_E singular here: Q is not defined
-            jam = Jamming(0.0, math.inf)
+        sigma, cond = _jamming(rt.J, env.Y_R, self.kernels.coupling_matrix(rt, ref.s, ref.sdot))
         if env.Y_R.size:
-            tracker.update("sigma_min_JtYR", jam.sigma_min_JtYR, ref.t)
-        tracker.update("cond_Q", jam.cond_Q, ref.t)
+            tracker.update("sigma_min_JtYR", sigma, ref.t)
+        tracker.update("cond_Q", cond, ref.t)
 
 
 def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> ValidationReport:
@@ -359,7 +365,6 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     rt, et = terms.robot, terms.env
     tracker.update("initial_velocity_residual", init.velocity_residual, 0.0)
     tracker.update("coupling_residual", system.coupling_residual(rt, et), 0.0)
-    jam = jamming(rt, et, terms.coupled)
     environment_checks(tracker, env_model.terms_batch(init.s[None], init.sdot[None]),
                        env_model.k, np.zeros(1))
     ratio = damping_sample_ratio(rt.B, system, profiles.rate)
@@ -368,6 +373,8 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     path = _PathCheck(task, env_model, profiles.rate)
     try:
         walk = _Walk(system, profiles, tracker, path, init.q if init.converged else None)
+        sigma_JtYR, cond_Q = _jamming(rt.J, et.Y_R, walk.kernels.coupling_matrix(
+            rt, init.s, init.sdot))
         for i, ref in enumerate(reference_trajectory(profiles, env_model)):
             walk.add(i, ref)
         walk.flush()
@@ -382,12 +389,13 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
         raise
     return ValidationReport(
         task=task.name, path=str(task.path), n=system.robot.n, k=env_model.k, d=env_model.d,
-        e=env_model.e, h=rank_J_T(rt, et), coordinates=env_model.names,
+        e=env_model.e, h=int(np.linalg.matrix_rank(np.column_stack((rt.J, et.T)), tol=1e-9)),
+        coordinates=env_model.names,
         active=env_model.active_names, reaction=env_model.reaction_names,
         modes=dict(zip(env_model.names_D, profiles.modes, strict=True)),
         duration=profiles.duration, rate=profiles.rate, samples=profiles.samples,
         q0=init.q, s0=init.s, T=et.T, Y_R=et.Y_R, Y_A=et.Y_A,
         singular_values_J=np.asarray(np.linalg.svd(rt.J, compute_uv=False), dtype=np.float64),
-        sigma_min_JtYR=jam.sigma_min_JtYR, cond_Q=jam.cond_Q, ik_residual=init.ik_residual,
+        sigma_min_JtYR=sigma_JtYR, cond_Q=cond_Q, ik_residual=init.ik_residual,
         checks=tracker.results(), elapsed=time.perf_counter() - start,
     )

@@ -1,7 +1,7 @@
 """Compiled kernels of the coupled model: one CasADi function call per evaluation.
 
-:mod:`hybridtask.model.coupled` (and ``tests/law_oracle.py`` for the law) are the readable
-implementation in numpy; evaluated per sample they cost ~80 µs in small-array overheads.
+``tests/coupled_oracle.py`` and ``tests/law_oracle.py`` are a readable implementation in
+numpy, kept as test oracles; evaluated per sample they cost ~80 µs in small-array overheads.
 Here the same formulas — environment terms, m and Q (24), the mix of (14b), the right
 side of (33), the closed-form weighted least-norm torques
 (docs/model.md#redundancy-the-torque-qp) and the forward dynamics (25)–(29) — are built
@@ -19,13 +19,22 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.control.objectives import RobotState, objective_named
 from hybridtask.model.buffered import BufferedFunction
-from hybridtask.model.coupled import ForwardDynamics
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotTerms
 
-__all__ = ["ControlKernelOutput", "CoupledKernels"]
+__all__ = ["ControlKernelOutput", "CoupledKernels", "ForwardDynamics"]
 
 Array = NDArray[np.float64]
+
+
+class ForwardDynamics(NamedTuple):
+    """Accelerations and contact force from (25)–(29) for given torques."""
+
+    qddot: Array  # n [rad/s²]
+    sddot: Array  # e, (s̈_K, s̈_D)
+    lambda_A: Array  # d
+    lambda_R: Array  # 6−e
+    F: Array  # 6, wrench by the robot on the environment at C, in W [N, N·m]
 
 
 class ControlKernelOutput(NamedTuple):
@@ -122,6 +131,7 @@ class CoupledKernels:
 
         u = ca.SX.sym("u", n)
         self._forward = _Kernel("forward_dynamics", [*robot_in, u, p], dynamics(u))
+        self._coupling = _Kernel("coupling_matrix", [*robot_in, p], [coupled(ca.SX(n, 0))[5]])
 
         # The hybrid law: commanded s̈ (PD + hold acceleration + bias), profiles of λ.
         s_ref, sd_ref, sdd_ref = ca.SX.sym("s_ref", e), ca.SX.sym("sd_ref", e), ca.SX.sym(
@@ -176,6 +186,10 @@ class CoupledKernels:
         qdd, sdd, lam_A, lam_R, F, power = self._forward(rt.B, rt.n, rt.J, rt.Jdot_qdot, s,
                                                          sdot, u, self.env.p_values)
         return ForwardDynamics(qdd, sdd, lam_A, lam_R, F), power
+
+    def coupling_matrix(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike) -> Array:
+        """Q (24b) at the state (NaN or inf where B or B_E is singular)."""
+        return self._coupling(rt.B, rt.n, rt.J, rt.Jdot_qdot, s, sdot, self.env.p_values)[0]
 
     def control(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, s_ref: ArrayLike,
                 sdot_ref: ArrayLike, sddot_ref: ArrayLike, kp: float, kd: float,

@@ -13,7 +13,6 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import RobotModelError, TaskFileError
-from hybridtask.model.coupled import CoupledTerms, coupled_terms
 from hybridtask.model.environment import EnvironmentModel, EnvironmentTerms
 from hybridtask.model.robot import RobotModel, RobotTerms
 from hybridtask.taskfile.spec import Task
@@ -40,11 +39,10 @@ class InitialState:
 
 @dataclass(frozen=True)
 class SystemTerms:
-    """Robot, environment and coupled terms at one state."""
+    """Robot and environment terms at one state."""
 
     robot: RobotTerms
     env: EnvironmentTerms
-    coupled: CoupledTerms
 
 
 class ContactSystem:
@@ -66,10 +64,8 @@ class ContactSystem:
         return pin.SE3(env.rotation, env.position)
 
     def terms(self, q: ArrayLike, qdot: ArrayLike, s: ArrayLike, sdot: ArrayLike) -> SystemTerms:
-        """All terms of the coupled model (24) at (q, q̇, s, ṡ)."""
-        r = self.robot.terms(q, qdot)
-        e = self.environment.terms(s, sdot)
-        return SystemTerms(r, e, coupled_terms(r, e, self.k))
+        """The robot's and the environment's terms at (q, q̇, s, ṡ)."""
+        return SystemTerms(self.robot.terms(q, qdot), self.environment.terms(s, sdot))
 
     def coupling_residual(self, robot: RobotTerms, env: EnvironmentTerms) -> float:
         """‖log(k(q)⁻¹ Γ(s))‖ of (11) [m, rad mixed]."""

@@ -8,11 +8,11 @@ expressions too (:mod:`hybridtask.model.robot_terms`), so
   environment terms, m, Q, the mix of (14b), the right side and the closed-form torques;
 - :meth:`SampleKernels.step` is one zero-order-hold RK4 step of (26)–(29) with its work
   terms and the restoration of the coupling (one Gauss–Newton step on Γ(s) − k(q), then
-  J q̇ = T ṡ), ending at the next sample's state;
+  J q̇ = T ṡ, unless drift control is off), ending at the next sample's state;
 
 each a single call into CasADi (compiled to C when gcc is there). Tests assert they equal
-the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` +
-:mod:`hybridtask.run.integration`).
+the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` + the RK4 of
+``tests/integration_oracle.py``).
 """
 
 from __future__ import annotations
@@ -26,15 +26,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.model.buffered import BufferedFunction
-from hybridtask.model.coupled import ForwardDynamics
-from hybridtask.model.coupled_kernels import ControlKernelOutput, CoupledKernels
+from hybridtask.model.coupled_kernels import ControlKernelOutput, CoupledKernels, ForwardDynamics
 from hybridtask.model.robot_terms import (
     compiled_functions,
     placed_robot_function,
     placement_size,
 )
 from hybridtask.model.system import ContactSystem
-from hybridtask.run.integration import State, Work
+from hybridtask.run.state import State, Work
 
 __all__ = ["SampleKernels", "StepOutput"]
 
@@ -87,7 +86,10 @@ class SampleKernels:
     """The fused per-sample functions for one system, mode mix and objective."""
 
     def __init__(self, system: ContactSystem, motion_mask: ArrayLike, objective: str, *,
-                 compile_c: bool = True, with_control: bool = True) -> None:
+                 compile_c: bool = True, with_control: bool = True,
+                 drift_control: bool = True) -> None:
+        """``drift_control``: each step ends on the coupling (else it only measures its
+        drift); ``with_control``: also the hybrid law's function."""
         robot, env = system.robot, system.environment
         n, e, k, d = robot.n, env.e, env.k, env.d
         self.n, self.e, self.k, self.d = n, e, k, d
@@ -117,7 +119,7 @@ class SampleKernels:
         # inlining them 6 and 4 times (SX): for crank_free_knob, a third of the C code, a
         # quarter of gcc's time, 8 % faster. The step first: the longer to compile, it starts
         # first.
-        fns = [self._build_step(pose, env_fn, forward_fn, robot_in)]
+        fns = [self._build_step(pose, env_fn, forward_fn, robot_in, drift_control)]
         if with_control:
             fns.append(self._build_control(pose, control_fn, robot_in, p, r))
         compiled = compiled_functions(fns) if compile_c else fns
@@ -146,8 +148,8 @@ class SampleKernels:
 
     def _build_step(self, pose: Callable[..., tuple[ca.MX, ca.MX, ca.MX]],
                     env_fn: ca.Function, forward_fn: ca.Function,
-                    robot_in: Callable[..., list[ca.MX]]) -> ca.Function:
-        """One RK4 step with u held, its work terms, the coupling restored."""
+                    robot_in: Callable[..., list[ca.MX]], restore: bool) -> ca.Function:
+        """One RK4 step with u held, its work terms, the coupling restored if ``restore``."""
         n, e, k = self.n, self.e, self.k
         q, qd = ca.MX.sym("q", n), ca.MX.sym("qd", n)
         s, sd = ca.MX.sym("s", e), ca.MX.sym("sd", e)
@@ -179,13 +181,16 @@ class SampleKernels:
         J_new, p_k, R_k = pose(q_new, r)
         T_new, p_G, R_G = env_fn(s_new, sd_new, p)
         error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
-        q_p = q_new + _least_norm(J_new, error)
-        J_p, _, _ = pose(q_p, r)
-        qd_p = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new) - ca.mtimes(J_p, qd_new))
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
-        outs = [q_p, qd_p, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
+        if restore:
+            q_new = q_new + _least_norm(J_new, error)
+            J_p, _, _ = pose(q_new, r)
+            qd_new = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new)
+                                          - ca.mtimes(J_p, qd_new))
+        outs = [q_new, qd_new, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
         self._step_sizes = [int(o.numel()) for o in outs]
-        return ca.Function("zoh_rk4_step", [ca.vertcat(q, qd, s, sd, u, h, p, r)],
+        name = "zoh_rk4_step" if restore else "zoh_rk4_step_free"
+        return ca.Function(name, [ca.vertcat(q, qd, s, sd, u, h, p, r)],
                            [ca.densify(ca.vertcat(*outs))], {"cse": True})
 
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,

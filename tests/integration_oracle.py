@@ -1,4 +1,7 @@
-"""Integration of the coupled dynamics (26)–(29) with torques held, and drift control.
+"""A readable Python implementation of the integration (a test oracle): RK4 of (26)–(29)
+with the torques held, by the numpy model (tests/coupled_oracle.py) or by the compiled
+forward dynamics with Pinocchio's terms, and the coupling restoration. The package runs the
+same step compiled, in one call (hybridtask.run.step_kernels); tests compare the two.
 
 A step holds u over [t, t + h] (zero-order hold, as a controller applies it) and integrates
 (q, q̇, s, ṡ) by classical RK4. The work terms of the energy balance
@@ -15,43 +18,15 @@ from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
+from coupled_oracle import forward_dynamics
 from numpy.typing import NDArray
 
-from hybridtask.model.coupled import ForwardDynamics, forward_dynamics
-from hybridtask.model.coupled_kernels import CoupledKernels
+from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem
-
-__all__ = [
-    "Evaluator",
-    "State",
-    "Step",
-    "Work",
-    "kernel_evaluator",
-    "numpy_evaluator",
-    "project",
-    "zoh_step",
-]
+from hybridtask.run.state import State, Work
 
 Array = NDArray[np.float64]
 _WEIGHTS = (1 / 6, 1 / 3, 1 / 3, 1 / 6)  # classical RK4
-
-
-class State(NamedTuple):
-    """The coupled system's state."""
-
-    q: Array
-    qdot: Array
-    s: Array
-    sdot: Array
-
-
-class Work(NamedTuple):
-    """Work over one step [J] (docs/model.md#energy-balance)."""
-
-    input: float  # ∫uᵀq̇ dt
-    robot_damping: float  # ∫q̇ᵀDq̇ dt
-    contact: float  # ∫vᵀF dt, into the environment
-    environment_dissipation: float  # ∫ṡ_Dᵀ(∂R_E/∂ṡ_D − extra) dt
 
 
 class Step(NamedTuple):
@@ -67,10 +42,10 @@ Evaluator = Callable[[State, Array], tuple[ForwardDynamics, Power]]
 
 
 def numpy_evaluator(system: ContactSystem) -> Evaluator:
-    """Forward dynamics by :mod:`hybridtask.model.coupled` (the reference implementation)."""
+    """Forward dynamics by the numpy model (tests/coupled_oracle.py)."""
     def evaluate(x: State, u: Array) -> tuple[ForwardDynamics, Power]:
         st = system.terms(*x)
-        fd = forward_dynamics(st.robot, st.env, system.k, u, st.coupled)
+        fd = forward_dynamics(st.robot, st.env, system.k, u)
         return fd, (float(u @ x.qdot), float(x.qdot @ (system.robot.damping * x.qdot)),
                     float((st.env.T @ x.sdot) @ fd.F),
                     system.environment.energy(x.s, x.sdot).dissipated_power)

@@ -1,4 +1,6 @@
-"""The coupled robot–environment model (paper §III, docs/model.md#the-coupled-model).
+"""The coupled robot–environment model in readable numpy (a test oracle; paper §III,
+docs/model.md#the-coupled-model). The package computes the same compiled
+(hybridtask.model.coupled_kernels); tests compare the two.
 
 Given the robot's terms (B, n, J, J̇q̇) and the environment's (T, Ṫṡ, Y_R, Y_A, B_E, n_E) at
 one state, this module forms m and Q of (24), solves the forward dynamics (25)–(29), forms
@@ -12,20 +14,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hybridtask.model.coupled_kernels import ForwardDynamics
 from hybridtask.model.environment import EnvironmentTerms
 from hybridtask.model.robot import RobotTerms
-
-__all__ = [
-    "CoupledTerms",
-    "ForwardDynamics",
-    "Jamming",
-    "contact_wrench",
-    "coupled_terms",
-    "forward_dynamics",
-    "jamming",
-    "motion_form",
-    "rank_J_T",
-]
 
 Array = NDArray[np.float64]
 
@@ -39,16 +30,6 @@ class CoupledTerms(NamedTuple):
     Lambda_inv: Array  # 6×6, J B⁻¹ Jᵀ
     BE_inv: Array  # d×d
     Binv_n: Array  # n, B⁻¹ n
-
-
-class ForwardDynamics(NamedTuple):
-    """Accelerations and contact force from (25)–(29) for given torques."""
-
-    qddot: Array  # n [rad/s²]
-    sddot: Array  # e, (s̈_K, s̈_D)
-    lambda_A: Array  # d
-    lambda_R: Array  # 6−e
-    F: Array  # 6, wrench by the robot on the environment at C, in W [N, N·m]
 
 
 class Jamming(NamedTuple):
