@@ -161,6 +161,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
     # from the commanded one (the dynamics move under constant torque) by δ ≈ ȧ h / 2; the
     # loop measures δ on its own model and feeds it forward at the next sample.
     bias = np.zeros(env_model.e)
+    pending = _Conditioning()
     for i, ref in enumerate(reference_trajectory(profiles, env_model, forces=False)):
         lam_profile = np.where(profiles.motion_mask, 0.0, ref.lambda_A_profile)
         ctl, at = kernels.control(x, ref.s, ref.sdot, ref.sddot_hold + bias, kp, kd,
@@ -168,20 +169,19 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
         env = env_model.terms(x.s, x.sdot)
         finite_Q = bool(np.all(np.isfinite(ctl.Q)))
         J = at["J"]
-        conditioning = (_conditioning(J, ctl.Q, env.Y_R) if finite_Q else
-                        {"sigma_min_J": float(np.linalg.svd(J, compute_uv=False)[-1]),
-                         "cond_Q": math.inf})
         if not (finite_Q and np.all(np.isfinite(ctl.u)) and np.all(np.isfinite(ctl.rhs))):
-            raise CompileStoppedError(ref.t, conditioning, "the inverse dynamics is singular: Q "
-                                      "(24b) is not invertible (jamming, Remark 7, or a "
-                                      "singular arm)")
+            yield from pending.flush()
+            raise CompileStoppedError(ref.t, _conditioning(J, ctl.Q, env.Y_R), "the inverse "
+                                      "dynamics is singular: Q (24b) is not invertible "
+                                      "(jamming, Remark 7, or a singular arm)")
         solution = solve_torques(qp, ctl)
         last = i == samples - 1
         step = kernels.step(x, solution.u, h)
         if not step.finite:
-            raise CompileStoppedError(ref.t, conditioning, "the coupled dynamics (25) are "
-                                      "singular over this sample (jamming, Remark 7, or a "
-                                      "singular arm)")
+            yield from pending.flush()
+            raise CompileStoppedError(ref.t, _conditioning(J, ctl.Q, env.Y_R), "the coupled "
+                                      "dynamics (25) are singular over this sample (jamming, "
+                                      "Remark 7, or a singular arm)")
         fd = step.start
         pose = pin.SE3(at["rotation"], at["position"])
         checks = {
@@ -198,7 +198,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
                 (fd.lambda_A - lam_profile)[force_driven], fd.lambda_R - ref.lambda_R))),
                 initial=0.0)),
         }
-        checks.update(conditioning)
+        checks.update(dict.fromkeys(pending.names(env.Y_R), math.nan))  # filled by the block
         for j in both:
             checks["mode_mismatch"] = max(checks.get("mode_mismatch", 0.0),
                                           abs(fd.lambda_A[j] - ref.lambda_A_profile[j]))
@@ -207,7 +207,10 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
             checks[name] = float(margin)
         control = ControlOutput(solution.u, ctl.lambda_A, ctl.lambda_R, ctl.sddot, ctl.rhs,
                                 ctl.F, solution)
-        yield CompiledSample(ref.t, x, ref, control, fd, checks, None if last else step.work)
+        pending.add(CompiledSample(ref.t, x, ref, control, fd, checks,
+                                   None if last else step.work), J, ctl.Q, env.Y_R)
+        if pending.full or last:
+            yield from pending.flush()
         if not last:
             bias = np.where(tracked_s, ctl.sddot - step.mean_sddot, 0.0)
             x = step.state
@@ -219,18 +222,61 @@ def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
 
 
 def _conditioning(J: Array, Q: Array, Y_R: Array) -> dict[str, float]:
-    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming)."""
-    if J.shape == Q.shape:  # one batched SVD for both
-        sv = np.linalg.svd(np.stack((J, Q)), compute_uv=False)
-        sigma_J, sigma_Q = sv[0], sv[1]
-    else:
-        sigma_J = np.linalg.svd(J, compute_uv=False)
+    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) at one sample."""
+    values = _conditioning_each(J[None], Q[None], Y_R[None])
+    return {name: float(v[0]) for name, v in values.items()}
+
+
+def _conditioning_each(J: Array, Q: Array, Y_R: Array) -> dict[str, NDArray[np.floating]]:
+    """σ_min(J), cond(Q) and σ_min(JᵀY_R) of stacks of N samples (stacked SVDs)."""
+    sigma_J = np.linalg.svd(J, compute_uv=False)
+    out = {"sigma_min_J": sigma_J[:, -1]}
+    if np.all(np.isfinite(Q)):
         sigma_Q = np.linalg.svd(Q, compute_uv=False)
-    out = {"sigma_min_J": float(sigma_J[-1]),
-           "cond_Q": float(sigma_Q[0] / sigma_Q[-1]) if sigma_Q[-1] > 0 else math.inf}
-    if Y_R.size:
-        out["sigma_min_JtYR"] = float(np.linalg.svd(J.T @ Y_R, compute_uv=False)[-1])
+        with np.errstate(divide="ignore"):
+            out["cond_Q"] = np.where(sigma_Q[:, -1] > 0, sigma_Q[:, 0] / sigma_Q[:, -1], np.inf)
+    else:
+        out["cond_Q"] = np.full(len(Q), math.inf)
+    if Y_R.shape[2]:
+        JtYR = np.swapaxes(J, 1, 2) @ Y_R
+        out["sigma_min_JtYR"] = np.linalg.svd(JtYR, compute_uv=False)[:, -1]
     return out
+
+
+class _Conditioning:
+    """Samples whose conditioning checks (three SVDs) are computed a block at a time."""
+
+    BLOCK = 64  # samples; the log and the progress lag by at most this many
+
+    def __init__(self) -> None:
+        self.samples: list[CompiledSample] = []
+        self.matrices: list[tuple[Array, Array, Array]] = []
+
+    @staticmethod
+    def names(Y_R: Array) -> tuple[str, ...]:
+        """The checks it fills, in their order in a sample's checks."""
+        return ("sigma_min_J", "cond_Q", *(("sigma_min_JtYR",) if Y_R.size else ()))
+
+    @property
+    def full(self) -> bool:
+        return len(self.samples) >= self.BLOCK
+
+    def add(self, sample: CompiledSample, J: Array, Q: Array, Y_R: Array) -> None:
+        self.samples.append(sample)
+        self.matrices.append((J, Q, Y_R))
+
+    def flush(self) -> Iterator[CompiledSample]:
+        """The samples added since the last flush, their conditioning checks filled in."""
+        if not self.samples:
+            return
+        samples, matrices = self.samples, self.matrices
+        self.samples, self.matrices = [], []
+        J, Q, Y_R = (np.stack(m) for m in zip(*matrices, strict=True))
+        values = _conditioning_each(J, Q, Y_R)
+        for i, sample in enumerate(samples):
+            for name, v in values.items():
+                sample.checks[name] = float(v[i])
+        yield from samples
 
 
 class _EnergyAccount:
