@@ -246,7 +246,6 @@ class McapLogWriter:
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
         self._library = default_library() if library is None else library
         self._last_ns = -1
-        self._samples = 0
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
         fd, name = temporary_beside(self.path)
@@ -318,10 +317,6 @@ class McapLogWriter:
         return packer
 
     # -- samples ---------------------------------------------------------------------------
-
-    @property
-    def samples_written(self) -> int:
-        return self._samples
 
     def write_sample(
         self,
@@ -404,7 +399,6 @@ class McapLogWriter:
         if self._sink.error is not None:
             self._write_failed(self._sink.error)
         self._last_ns = ns
-        self._samples += 1
 
     def _write_failed(self, err: BaseException) -> None:
         """Abort and raise the write error as an input error (exit 2) naming the file."""
