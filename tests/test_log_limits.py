@@ -25,7 +25,7 @@ from mcap.writer import Writer
 from hybridtask.commands.simulate import _compiled_torques
 from hybridtask.errors import TaskFileError
 from hybridtask.log import log_arrays
-from hybridtask.log.reader import MAX_CHUNK_BYTES, MAX_RECORD_BYTES
+from hybridtask.log.reader import MAX_CHUNK_BYTES, MAX_COMPRESSION_RATIO, MAX_RECORD_BYTES
 from hybridtask.model.system import build_system
 from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
@@ -117,6 +117,17 @@ def test_lz4_bomb_is_refused_with_bounded_memory(tmp_path: Path) -> None:
     assert code == 2, out
     assert "declares 1,000 uncompressed bytes but holds more" in out, out
     assert peak < PEAK_RSS, peak
+
+
+def test_a_chunk_that_expands_too_much_is_refused(tmp_path: Path) -> None:
+    """8 MiB of zeros in a few hundred bytes: within the size cap, over the ratio cap."""
+    size = 8 << 20
+    path = tmp_path / "ratio.mcap"
+    path.write_bytes(_bomb("zstd", _zstd_zeros(size), size))
+    result = cli_invoke("inspect", path)
+    assert result.exit_code == 2
+    text = " ".join(cli_output(result).split())
+    assert f"to {size:,} bytes); at most {MAX_COMPRESSION_RATIO:,}-fold is read" in text, text
 
 
 def test_short_chunk_is_refused(tmp_path: Path) -> None:

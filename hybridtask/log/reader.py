@@ -43,8 +43,8 @@ from hybridtask.inputs import open_input
 from hybridtask.log.decode import decoder, message_fields
 from hybridtask.log.writer import SUMMARY_METADATA
 
-__all__ = ["MAX_CHUNK_BYTES", "MAX_RECORD_BYTES", "LogContents", "log_arrays", "read_log",
-           "summarize_log"]
+__all__ = ["MAX_CHUNK_BYTES", "MAX_COMPRESSION_RATIO", "MAX_RECORD_BYTES", "LogContents",
+           "log_arrays", "read_log", "summarize_log"]
 
 # Our writer closes a chunk at 1 MiB and the mcap CLI at 4 MiB; 64 MiB leaves room for other
 # writers while bounding what one chunk takes to decompress and split into records.
@@ -53,6 +53,11 @@ MAX_CHUNK_BYTES = 64 << 20
 # attachment (our writer attaches the task file, read within 1 MiB, and the URDF, within
 # 8 MiB) or a metadata record.
 MAX_RECORD_BYTES = MAX_CHUNK_BYTES + (1 << 20)
+# How many times its compressed size a chunk of more than 1 MiB may expand to: our logs expand
+# at most ~25-fold; a chunk of zeros or empty records expands ~20,000-fold, and splitting
+# 64 MiB of empty records into records takes seconds. The work of a read is then bounded by
+# a multiple of the file's size.
+MAX_COMPRESSION_RATIO = 1000
 # The zstd window (the memory a frame makes the decompressor reserve) a chunk can need is at
 # most the chunk itself.
 _ZSTD_MAX_WINDOW = MAX_CHUNK_BYTES
@@ -169,6 +174,12 @@ def _inflate(chunk: Chunk, index: int) -> Chunk:
     if size > MAX_CHUNK_BYTES:
         raise _TooLargeError(f"chunk {index} declares {size:,} uncompressed bytes; at most "
                              f"{MAX_CHUNK_BYTES:,} are read (hybridtask writes 1 MiB chunks)")
+    packed = len(chunk.data)
+    if chunk.compression and size > max(1 << 20, MAX_COMPRESSION_RATIO * packed):
+        raise _TooLargeError(f"chunk {index} would expand {size / max(packed, 1):,.0f}-fold "
+                             f"({packed:,} to {size:,} bytes); at most "
+                             f"{MAX_COMPRESSION_RATIO:,}-fold is read (hybridtask's logs expand "
+                             "at most ~25-fold)")
     if chunk.compression == "":
         data = chunk.data
     elif chunk.compression == "zstd":
