@@ -10,6 +10,7 @@ not grow with the task's duration.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import time
@@ -332,9 +333,10 @@ class _CompileRun:
         self.writer: McapLogWriter | None = None
         self.last: CompiledSample | None = None
         self.samples = 0
+        self.block: list[CompiledSample] = []  # samples whose checks are not yet tracked
 
     def add(self, sample: CompiledSample) -> None:
-        """Account for one sample (and stream it to the log)."""
+        """Account for one sample (and stream it to the log); its checks a block later."""
         system = self.system
         if self.energy is None:
             self.energy = _EnergyAccount(system, sample.state)
@@ -343,9 +345,9 @@ class _CompileRun:
         t, u = sample.t, np.abs(sample.control.u)
         over = u > self.peak
         self.peak[over], self.peak_t[over] = u[over], t
-        for name, value in sample.checks.items():
-            scaled = value / self.lam_scale if name == "lambda_tracking" else value
-            self.tracker.update(name, scaled, t, _DetailOf(name, sample, system))
+        self.block.append(sample)
+        if len(self.block) >= _Conditioning.BLOCK:
+            self.track()
         if sample.work is not None:
             self.energy.add(sample.work)
         if self.writer is not None:
@@ -353,8 +355,21 @@ class _CompileRun:
         self.last = sample
         self.samples += 1
 
+    def track(self) -> None:
+        """The checks of the samples added since the last call, one pass per check."""
+        block, self.block = self.block, []
+        names = dict.fromkeys(name for sample in block for name in sample.checks)
+        for name in names:
+            rows = [i for i, sample in enumerate(block) if name in sample.checks]
+            values = np.array([block[i].checks[name] for i in rows])
+            if name == "lambda_tracking":
+                values = values / self.lam_scale
+            self.tracker.update_many(name, values, [block[i].t for i in rows], functools.partial(
+                _detail_of_row, name, [block[i] for i in rows], self.system))
+
     def completed(self) -> None:
         """The energy balance of the whole task (docs/model.md#energy-balance)."""
+        self.track()
         assert self.energy is not None and self.last is not None
         r_robot, r_env = self.energy.residuals(self.last.state)
         self.tracker.update("energy_balance_robot", r_robot, None)
@@ -363,6 +378,7 @@ class _CompileRun:
         self.tracker.update("compile_completed", 1.0, None)
 
     def stopped(self, stop: CompileStoppedError) -> None:
+        self.track()
         for name, value in stop.checks.items():
             self.tracker.update(name, value, stop.t)
         self.tracker.update("compile_completed", 0.0, stop.t, stop.reason)
@@ -459,14 +475,10 @@ def _force_scale(profiles: TaskProfiles) -> float:
     return max([1.0, *peaks])
 
 
-class _DetailOf:
-    """The detail of a check at a sample, computed only if the tracker keeps it."""
-
-    def __init__(self, name: str, sample: CompiledSample, system: ContactSystem) -> None:
-        self.args = (name, sample, system)
-
-    def __call__(self) -> str:
-        return _detail(*self.args)
+def _detail_of_row(name: str, samples: list[CompiledSample], system: ContactSystem,
+                   i: int) -> str:
+    """The detail of check ``name`` at ``samples[i]`` (computed only for the rows kept)."""
+    return _detail(name, samples[i], system)
 
 
 def _detail(name: str, sample: CompiledSample, system: ContactSystem) -> str:
