@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from hybridtask.errors import TaskFileError
-from hybridtask.inputs import describe_mode, path_problem, reason_of
+from hybridtask.inputs import describe_mode, open_input, path_problem, reason_of
 
 __all__ = [
     "GENERATOR",
@@ -136,9 +136,8 @@ def _check_name_length(path: Path, what: str) -> None:
                             f"most {limit}")
 
 
-def make_folder(folder: Path, what: str) -> list[Path]:
-    """Create ``folder`` and its missing parents; return those created (innermost last)."""
-    missing = [p for p in (folder, *folder.parents) if not p.exists()][::-1]
+def make_folder(folder: Path, what: str) -> None:
+    """Create ``folder`` and its missing parents (like ``mkdir -p``)."""
     try:
         folder.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -146,7 +145,6 @@ def make_folder(folder: Path, what: str) -> list[Path]:
                             f"{reason_of(e)}") from e
     if not folder.is_dir():
         raise TaskFileError(None, f"the folder {folder} of the {what} is not a folder")
-    return missing
 
 
 def temporary_beside(path: Path) -> tuple[int, str]:
@@ -202,13 +200,10 @@ def written_by_hybridtask(path: Path) -> bool:
     """True iff ``path`` starts with hybridtask's generator mark (MCAP header library, PNG
     software, HTML generator, JSON summary), read from its first bytes only."""
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
-    except OSError:
+        with open_input(path, what="file", limit=None) as f:
+            head = f.read(_HEAD_BYTES)
+    except (TaskFileError, OSError):  # missing, unreadable or not a regular file: not ours
         return False
-    with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
-            return False
-        head = f.read(_HEAD_BYTES)
     if head.startswith(_MCAP_MAGIC):
         return any(mark.startswith(GENERATOR) for mark in _mcap_marks(head))
     if head.startswith(b"\x89PNG"):
