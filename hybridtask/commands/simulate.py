@@ -380,9 +380,8 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     if options.controller not in CONTROLLERS:
         raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
                             f"controllers: {', '.join(CONTROLLERS)}")
-    if not 1 <= options.substeps <= options.max_steps:
-        raise TaskFileError(None, f"--substeps must be from 1 to the work limit "
-                            f"{options.max_steps:,} (--max-steps), got {options.substeps}")
+    if options.substeps < 1:  # too many are refused by the work limit, with the others
+        raise TaskFileError(None, f"--substeps must be at least 1, got {options.substeps}")
     nominal_task = source if isinstance(source, Task) else load_task(Path(source))
     plant_task = _plant_task(nominal_task, options)
     nominal = build_system(nominal_task)
