@@ -71,7 +71,7 @@ def _text(value: object) -> str:
 _KINDS = {2: "invalid input", 1: "failed", 3: "internal error"}
 
 
-def _error_dict(code: int, e: BaseException | str) -> dict[str, object]:
+def _error_dict(code: int, e: BaseException | str) -> dict[str, dict[str, object]]:
     """The ``{"error": ...}`` object that ``--json`` prints when a command cannot finish."""
     location = e.location if isinstance(e, TaskFileError) else None
     reason = e.reason if isinstance(e, TaskFileError) else str(e)
@@ -91,12 +91,13 @@ def _error_dict(code: int, e: BaseException | str) -> dict[str, object]:
 def _fail(code: int, e: BaseException | str, json_out: bool) -> typer.Exit:
     """Report an error (stderr, and stdout as JSON with ``--json``); the exit to raise."""
     label = {2: "error", 1: "failed"}.get(code, "internal error")
-    detail = f"{type(e).__name__}: {e}" if code == 3 else str(e)
+    error = _error_dict(code, e)
     hint = (" (set HYBRIDTASK_DEBUG=1 for the traceback and please report it)" if code == 3
             else "")
-    _err().print(f"[bold red]{label}:[/] {_text(detail)}{hint}", soft_wrap=True)
+    _err().print(f"[bold red]{label}:[/] {_text(error['error']['message'])}{hint}",
+                 soft_wrap=True)
     if json_out:
-        print(json.dumps(_error_dict(code, e), indent=2, allow_nan=False, default=str))
+        print(json.dumps(error, indent=2, allow_nan=False, default=str))
     return typer.Exit(code)
 
 
