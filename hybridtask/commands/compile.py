@@ -31,7 +31,13 @@ from hybridtask.model.constraints import ContactConstraints
 from hybridtask.model.coupled_kernels import ControlKernelOutput, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output
-from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.checks import (
+    CheckResult,
+    CheckTracker,
+    check_tolerances,
+    conditioning,
+    conditioning_each,
+)
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -172,7 +178,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
         J = at["J"]
         if not (finite_Q and np.all(np.isfinite(ctl.u)) and np.all(np.isfinite(ctl.rhs))):
             yield from pending.flush()
-            raise CompileStoppedError(ref.t, _conditioning(J, ctl.Q, env.Y_R), "the inverse "
+            raise CompileStoppedError(ref.t, conditioning(J, ctl.Q, env.Y_R), "the inverse "
                                       "dynamics is singular: Q (24b) is not invertible "
                                       "(jamming, Remark 7, or a singular arm)")
         solution = solve_torques(qp, ctl)
@@ -180,7 +186,7 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
         step = kernels.step(x, solution.u, h)
         if not step.finite:
             yield from pending.flush()
-            raise CompileStoppedError(ref.t, _conditioning(J, ctl.Q, env.Y_R), "the coupled "
+            raise CompileStoppedError(ref.t, conditioning(J, ctl.Q, env.Y_R), "the coupled "
                                       "dynamics (25) are singular over this sample (jamming, "
                                       "Remark 7, or a singular arm)")
         fd = step.start
@@ -222,28 +228,6 @@ def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
     return qp.solve_within_limits(ctl.u, ctl.A, ctl.rhs, ctl.W, ctl.u_ref)
 
 
-def _conditioning(J: Array, Q: Array, Y_R: Array) -> dict[str, float]:
-    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) at one sample."""
-    values = _conditioning_each(J[None], Q[None], Y_R[None])
-    return {name: float(v[0]) for name, v in values.items()}
-
-
-def _conditioning_each(J: Array, Q: Array, Y_R: Array) -> dict[str, NDArray[np.floating]]:
-    """σ_min(J), cond(Q) and σ_min(JᵀY_R) of stacks of N samples (stacked SVDs)."""
-    sigma_J = np.linalg.svd(J, compute_uv=False)
-    out = {"sigma_min_J": sigma_J[:, -1]}
-    if np.all(np.isfinite(Q)):
-        sigma_Q = np.linalg.svd(Q, compute_uv=False)
-        with np.errstate(divide="ignore"):
-            out["cond_Q"] = np.where(sigma_Q[:, -1] > 0, sigma_Q[:, 0] / sigma_Q[:, -1], np.inf)
-    else:
-        out["cond_Q"] = np.full(len(Q), math.inf)
-    if Y_R.shape[2]:
-        JtYR = np.swapaxes(J, 1, 2) @ Y_R
-        out["sigma_min_JtYR"] = np.linalg.svd(JtYR, compute_uv=False)[:, -1]
-    return out
-
-
 class _Conditioning:
     """Samples whose conditioning checks (three SVDs) are computed a block at a time."""
 
@@ -273,7 +257,7 @@ class _Conditioning:
         samples, matrices = self.samples, self.matrices
         self.samples, self.matrices = [], []
         J, Q, Y_R = (np.stack(m) for m in zip(*matrices, strict=True))
-        values = _conditioning_each(J, Q, Y_R)
+        values = conditioning_each(J, Q, Y_R)
         for i, sample in enumerate(samples):
             for name, v in values.items():
                 sample.checks[name] = float(v[i])

@@ -29,7 +29,13 @@ from hybridtask.model.environment import (
     EnvironmentTerms,
 )
 from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.checks import (
+    CheckResult,
+    CheckTracker,
+    check_tolerances,
+    conditioning,
+    sigma_min_each,
+)
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -118,17 +124,6 @@ def damping_sample_ratio(B: Array, system: ContactSystem, rate: float) -> float:
     return float(np.max(rates, initial=0.0)) / rate
 
 
-def _sigma_min(A: Array) -> float:
-    return float(np.linalg.svd(A, compute_uv=False).min()) if A.size else math.inf
-
-
-def _sigma_min_each(A: Array) -> Array:
-    """σ_min of each matrix of a stack (N, r, c) [inf for an empty one]."""
-    if not A.shape[1] or not A.shape[2]:
-        return np.full(len(A), math.inf)
-    return np.asarray(np.linalg.svd(A, compute_uv=False)[:, -1], dtype=float)
-
-
 def _norms(A: Array) -> Array:
     return np.asarray(np.linalg.norm(A, axis=(1, 2)), dtype=float)
 
@@ -156,21 +151,21 @@ def environment_checks(tracker: CheckTracker, env: EnvironmentTerms, k: int,
     T_K, T_D = T[:, :, :k], T[:, :, k:]
     if Y_R.shape[2]:
         tracker.update_many("reciprocity_T_YR", _rel_each(Tt @ Y_R, T, Y_R), times)
-        tracker.update_many("sigma_min_YR", _sigma_min_each(Y_R), times)
+        tracker.update_many("sigma_min_YR", sigma_min_each(Y_R), times)
     if Y_A.shape[2]:
         if k:
             tracker.update_many("reciprocity_TK_YA", _rel_each(
                 np.swapaxes(T_K, 1, 2) @ Y_A, T_K, Y_A), times)
-        tracker.update_many("sigma_min_TD_YA", _sigma_min_each(np.swapaxes(T_D, 1, 2) @ Y_A),
+        tracker.update_many("sigma_min_TD_YA", sigma_min_each(np.swapaxes(T_D, 1, 2) @ Y_A),
                             times)
         B = env.B_E
         tracker.update_many("BE_min_eigenvalue", np.linalg.eigvalsh(
             0.5 * B + 0.5 * np.swapaxes(B, 1, 2))[:, 0], times)
         if Y_R.shape[2]:
             Y = np.concatenate((_unit_each(Y_A), _unit_each(Y_R)), axis=2)
-            tracker.update_many("sigma_min_Y", _sigma_min_each(Y), times)
+            tracker.update_many("sigma_min_Y", sigma_min_each(Y), times)
     if T.shape[2]:
-        tracker.update_many("sigma_min_T", _sigma_min_each(T), times)
+        tracker.update_many("sigma_min_T", sigma_min_each(T), times)
 
 
 class _PathCheck:
@@ -258,13 +253,6 @@ def _check_constraints(path: _PathCheck, specs: tuple[ConstraintSpec, ...],
                              f"('{spec.expression.text}')", float(margin), t, s, sdot)
 
 
-def _jamming(J: Array, Y_R: Array, Q: Array) -> tuple[float, float]:
-    """σ_min(JᵀY_R) (Remark 7: jamming where it vanishes) and cond(Q) (inf where Q is not
-    defined: B or B_E singular)."""
-    cond = float(np.linalg.cond(Q)) if np.all(np.isfinite(Q)) else math.inf
-    return _sigma_min(J.T @ Y_R), cond
-
-
 def _mismatch_detail(name: str, lam: Array, profile: Array, i: int) -> str:
     return f"{name} (λ from (36) {lam[i]:.6g}, profile {profile[i]:.6g})"
 
@@ -337,11 +325,10 @@ class _Walk:
         tracker.update("joint_limit_margin", float(margins[worst]), ref.t,
                        f"joint {robot.joint_names[worst]}")
         rt = robot.terms(q, np.zeros(robot.n))
-        tracker.update("sigma_min_J", _sigma_min(rt.J), ref.t)
-        sigma, cond = _jamming(rt.J, env.Y_R, self.kernels.coupling_matrix(rt, ref.s, ref.sdot))
-        if env.Y_R.size:
-            tracker.update("sigma_min_JtYR", sigma, ref.t)
-        tracker.update("cond_Q", cond, ref.t)
+        c = conditioning(rt.J, self.kernels.coupling_matrix(rt, ref.s, ref.sdot), env.Y_R)
+        for name in ("sigma_min_J", "sigma_min_JtYR", "cond_Q"):
+            if name in c:
+                tracker.update(name, c[name], ref.t)
 
 
 def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> ValidationReport:
@@ -373,8 +360,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     path = _PathCheck(task, env_model, profiles.rate)
     try:
         walk = _Walk(system, profiles, tracker, path, init.q if init.converged else None)
-        sigma_JtYR, cond_Q = _jamming(rt.J, et.Y_R, walk.kernels.coupling_matrix(
-            rt, init.s, init.sdot))
+        at_s0 = conditioning(rt.J, walk.kernels.coupling_matrix(rt, init.s, init.sdot), et.Y_R)
         for i, ref in enumerate(reference_trajectory(profiles, env_model)):
             walk.add(i, ref)
         walk.flush()
@@ -396,6 +382,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
         duration=profiles.duration, rate=profiles.rate, samples=profiles.samples,
         q0=init.q, s0=init.s, T=et.T, Y_R=et.Y_R, Y_A=et.Y_A,
         singular_values_J=np.asarray(np.linalg.svd(rt.J, compute_uv=False), dtype=np.float64),
-        sigma_min_JtYR=sigma_JtYR, cond_Q=cond_Q, ik_residual=init.ik_residual,
+        sigma_min_JtYR=at_s0.get("sigma_min_JtYR", math.inf), cond_Q=at_s0["cond_Q"],
+        ik_residual=init.ik_residual,
         checks=tracker.results(), elapsed=time.perf_counter() - start,
     )

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import Location, UnknownNameError
 
@@ -24,6 +24,9 @@ __all__ = [
     "CheckResult",
     "CheckTracker",
     "check_tolerances",
+    "conditioning",
+    "conditioning_each",
+    "sigma_min_each",
 ]
 
 
@@ -181,3 +184,34 @@ class CheckTracker:
             out.append(CheckResult(name, self._bound(name), value, self.tolerances[name],
                                    name not in self._first_failure, t, detail, first))
         return out
+
+
+def sigma_min_each(A: NDArray[np.float64]) -> NDArray[np.float64]:
+    """σ_min of each matrix of a stack (N, r, c) [inf for an empty one]."""
+    if not A.shape[1] or not A.shape[2]:
+        return np.full(len(A), math.inf)
+    return np.asarray(np.linalg.svd(A, compute_uv=False)[:, -1], dtype=float)
+
+
+def conditioning_each(J: NDArray[np.float64], Q: NDArray[np.float64],
+                      Y_R: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) of stacks of N samples, by
+    stacked SVDs; cond(Q) is inf where Q is not finite (B or B_E singular); no σ_min(JᵀY_R)
+    without reaction directions."""
+    out = {"sigma_min_J": sigma_min_each(J)}
+    if np.all(np.isfinite(Q)):
+        sigma_Q = np.linalg.svd(Q, compute_uv=False)
+        with np.errstate(divide="ignore"):
+            out["cond_Q"] = np.where(sigma_Q[:, -1] > 0, sigma_Q[:, 0] / sigma_Q[:, -1], np.inf)
+    else:
+        out["cond_Q"] = np.full(len(Q), math.inf)
+    if Y_R.shape[2]:
+        out["sigma_min_JtYR"] = sigma_min_each(np.swapaxes(J, 1, 2) @ Y_R)
+    return out
+
+
+def conditioning(J: NDArray[np.float64], Q: NDArray[np.float64],
+                 Y_R: NDArray[np.float64]) -> dict[str, float]:
+    """:func:`conditioning_each` at one sample."""
+    return {name: float(v[0]) for name, v in conditioning_each(J[None], Q[None],
+                                                               Y_R[None]).items()}
