@@ -367,7 +367,7 @@ def test_a_signal_to_the_command_leaves_no_file(signum: int, tmp_path: Path) -> 
     out = tmp_path / "x.mcap"
     proc = subprocess.Popen(
         [sys.executable, "-c", "from hybridtask.cli import main; main()", "compile",
-         str(DATA / "crank_short.yaml"), "-o", str(out)],
+         str(DATA / "crank_short.yaml"), "-o", str(out), "--rate", "20000"],  # ~5 s of work
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
