@@ -21,9 +21,11 @@ import contextlib
 import io
 import os
 import re
+import signal
 import stat
 import tempfile
-from collections.abc import Iterable
+import threading
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +41,7 @@ __all__ = [
     "is_devnull",
     "make_folder",
     "plan_output",
+    "signals_deferred",
     "temporary_beside",
     "written_by_hybridtask",
 ]
@@ -147,6 +150,22 @@ def make_folder(folder: Path, what: str) -> None:
         raise TaskFileError(None, f"the folder {folder} of the {what} is not a folder")
 
 
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP held back until the block ends: a temporary file and what
+    removes it come into being together, so an interrupt can never fall between the two."""
+    if (not hasattr(signal, "pthread_sigmask")
+            or threading.current_thread() is not threading.main_thread()):
+        yield
+        return
+    held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM,
+                                                     signal.SIGHUP})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, held)
+
+
 def temporary_beside(path: Path) -> tuple[int, str]:
     """A new temporary file beside ``path``: ``(fd, name)``, the name short enough for any
     file system whatever the length of ``path``'s."""
@@ -177,7 +196,14 @@ def fsync_dir(folder: Path) -> None:
 def atomic_write_bytes(output: Output, data: bytes) -> None:
     """Write ``data`` to ``output`` atomically (a crash leaves the old file or none)."""
     path = output.path
-    fd, tmp = temporary_beside(path)
+    with signals_deferred():
+        fd, tmp = temporary_beside(path)
+        _write_and_replace(output, fd, tmp, data)
+    fsync_dir(path.parent)
+
+
+def _write_and_replace(output: Output, fd: int, tmp: str, data: bytes) -> None:
+    path = output.path
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -193,7 +219,6 @@ def atomic_write_bytes(output: Output, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    fsync_dir(path.parent)
 
 
 def written_by_hybridtask(path: Path) -> bool:

@@ -30,7 +30,7 @@ from hybridtask.inputs import reason_of
 from hybridtask.log.schemas import OwnSchemas, field_names, file_descriptor_set
 from hybridtask.log.topics import TOPICS, Names, Sample, Topic
 from hybridtask.log.wire import Packer, timestamp_bytes
-from hybridtask.outputs import file_mode, fsync_dir, temporary_beside
+from hybridtask.outputs import file_mode, fsync_dir, signals_deferred, temporary_beside
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
 
@@ -186,16 +186,18 @@ class _Sink:
 
 
 def _discard(file: IO[bytes], tmp: str, mcap: list[Any]) -> None:
-    """Close the SDK's writer (its summary goes to a file about to go), the file, remove it."""
-    try:
-        with contextlib.suppress(Exception):
-            if mcap:
-                mcap.pop().close()
-        with contextlib.suppress(OSError):  # a full disk fails the last flush too
-            file.close()
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
+    """Close the SDK's writer (its summary goes to a file about to go), the file, remove it;
+    a second interrupt waits until this cleanup is done."""
+    with signals_deferred():
+        try:
+            with contextlib.suppress(Exception):
+                if mcap:
+                    mcap.pop().close()
+            with contextlib.suppress(OSError):  # a full disk fails the last flush too
+                file.close()
+        finally:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
 
 
 class McapLogWriter:
@@ -248,24 +250,32 @@ class McapLogWriter:
         self._last_ns = -1
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
-        fd, name = temporary_beside(self.path)
-        file = os.fdopen(fd, "wb")
-        self._file = file
-        self.temp_path = Path(name)
-        self._mcap_ref: list[Any] = []  # the SDK's writer, for the finalizer to close
-        self._finalizer = weakref.finalize(self, _discard, file, name, self._mcap_ref)
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Zstd, profile=PROFILE, chunk_size=chunk_size,
+            calculate_chunk_crcs=True, calculate_data_section_crc=True,
+            calculate_summary_section_crc=True, calculate_attachment_crcs=True,
+            compression_threads=0,  # in this thread: no thread pool per log
+        )
+        # The temporary file, the SDK's writer on it and their removal come into being
+        # together: an interrupt between two of them would leave a file behind, or a writer
+        # that writes to a closed file when it is collected.
+        with signals_deferred():
+            fd, name = temporary_beside(self.path)
+            file = os.fdopen(fd, "wb")
+            self._file = file
+            self.temp_path = Path(name)
+            self._mcap_ref: list[Any] = []  # the SDK's writer, for the finalizer to close
+            self._finalizer = weakref.finalize(self, _discard, file, name, self._mcap_ref)
+            try:
+                self._context = foxglove.Context()
+                self._sink = _Sink(file)
+                self._mcap = foxglove.open_mcap(self._sink, context=self._context,
+                                                writer_options=options)
+                self._mcap_ref.append(self._mcap)
+            except BaseException:
+                self.abort()
+                raise
         try:
-            self._context = foxglove.Context()
-            options = MCAPWriteOptions(
-                compression=MCAPCompression.Zstd, profile=PROFILE, chunk_size=chunk_size,
-                calculate_chunk_crcs=True, calculate_data_section_crc=True,
-                calculate_summary_section_crc=True, calculate_attachment_crcs=True,
-                compression_threads=0,  # in this thread: no thread pool per log
-            )
-            self._sink = _Sink(file)
-            self._mcap = foxglove.open_mcap(self._sink, context=self._context,
-                                            writer_options=options)
-            self._mcap_ref.append(self._mcap)
             self._channels: list[tuple[Topic, Callable[..., None]]] = []
             self._packers: list[dict[Any, Packer]] = [{} for _ in TOPICS]
             self._last: list[tuple[Any, Packer | None]] = [(None, None) for _ in TOPICS]
@@ -392,8 +402,9 @@ class McapLogWriter:
                     f"{label} is {v!r}" for label, v in zip(packer.labels, doubles, strict=True)
                     if not isinstance(v, int | float)) + "; expected numbers") from None
         try:
-            for log, data in encoded:
-                log(data, ns)
+            with signals_deferred():  # the SDK calls back into Python (the file's write):
+                for log, data in encoded:  # an interrupt there would break its writer
+                    log(data, ns)
         except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
             self._write_failed(err)
         if self._sink.error is not None:
@@ -423,14 +434,15 @@ class McapLogWriter:
         try:
             if not self._channels:
                 self._register_all()
-            for name, media_type, data in self._attachments:
-                self._mcap.attach(log_time=0, create_time=0, name=name, media_type=media_type,
-                                  data=data)
             metadata = summary_metadata(summary or {})
             metadata["library"] = self._library
-            self._mcap.write_metadata(SUMMARY_METADATA, metadata)
-            self._mcap_ref.clear()
-            self._mcap.close()
+            with signals_deferred():  # the SDK writes through Python callbacks (see above)
+                for name, media_type, data in self._attachments:
+                    self._mcap.attach(log_time=0, create_time=0, name=name,
+                                      media_type=media_type, data=data)
+                self._mcap.write_metadata(SUMMARY_METADATA, metadata)
+                self._mcap_ref.clear()
+                self._mcap.close()
             self._file.flush()
             os.fsync(self._file.fileno())
             os.chmod(self.temp_path, file_mode())
