@@ -7,7 +7,7 @@ and the full-coordinate KKT oracle of ``tests/oracle.py`` on the logged MCAP sam
 
 Each built-in task is compiled once per module by :func:`compile_task` (the library entry
 point behind ``hybridtask compile``); the samples it streams are recorded on the way
-(:func:`_compile` wraps ``hybridtask.commands.compile.compile_samples`` for the duration of the
+(:func:`_compile` wraps ``hybridtask.commands.compile.compile_blocks`` for the duration of the
 call), so a task is compiled once for its checks, its energy balance, its samples and, for
 the three tasks whose log is read, its MCAP file.
 """
@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 import hybridtask.commands.compile as compiler_module
 from hybridtask.commands.compile import CompiledSample, CompileResult, compile_samples, compile_task
+from hybridtask.run.blocks import CompiledBlock
 from hybridtask.log import log_arrays, read_log
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotModel
@@ -112,21 +113,21 @@ def _compile(task: Task, output: Path | None = None, objective: str | None = Non
     """``compile_task`` on ``task``, recording the samples it streams."""
     recorded: list[CompiledSample] = []
     seen: dict[str, Any] = {}
-    original = compiler_module.compile_samples
+    original = compiler_module.compile_blocks
 
     def recording(system: ContactSystem, profiles: TaskProfiles,
-                  **kwargs: Any) -> Iterator[CompiledSample]:
+                  **kwargs: Any) -> Iterator[CompiledBlock]:
         seen["system"], seen["profiles"] = system, profiles
-        for sample in original(system, profiles, **kwargs):
-            recorded.append(sample)
-            yield sample
+        for block in original(system, profiles, **kwargs):
+            recorded.extend(block.samples())
+            yield block
 
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(compiler_module, "compile_samples", recording)
+        mp.setattr(compiler_module, "compile_blocks", recording)
         result = compile_task(task, output, objective=objective)
     assert recorded and len(recorded) == result.samples, (
         f"recorded {len(recorded)} of {result.samples} samples: compile_task no longer "
-        "streams through hybridtask.commands.compile.compile_samples; update _compile")
+        "streams through hybridtask.commands.compile.compile_blocks; update _compile")
     return Run(task=task, result=result, system=seen["system"], profiles=seen["profiles"],
                log=output, **_stack(recorded))
 

@@ -287,13 +287,7 @@ class _Plant:
 
     def advance(self, x: State, u: Array, h: float) -> tuple[State, Array, float]:
         """``substeps`` RK4 steps over h [s]: the new state, their work, the last drift."""
-        hs = h / self.options.substeps
-        work, coupling = np.zeros(4), 0.0
-        for _ in range(self.options.substeps):  # RK4 step (and drift control): one call
-            out = self.fused.step(x, u, hs)
-            x, coupling = out.state, out.drift
-            work += np.array(out.work)
-        return x, work, coupling
+        return self.fused.steps(x, u, h / self.options.substeps, self.options.substeps)
 
 
 class _Record:

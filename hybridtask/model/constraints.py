@@ -32,6 +32,7 @@ class ContactConstraints:
         fn = ca.Function("contact_constraints",
                          [ca.vertcat(env.s_symbol, env.sdot_symbol, lam_A, lam_R, env.p_symbol)],
                          [ca.densify(ca.vertcat(*margins)) if margins else ca.SX(0, 1)])
+        self._fn = fn
         self._eval = BufferedFunction(fn)
         self._p = env.p_values
 
@@ -41,3 +42,13 @@ class ContactConstraints:
         if not self.names:
             return np.zeros(0)
         return self._eval(s, sdot, lambda_A, lambda_R, self._p)
+
+    def margins_each(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
+                     lambda_R: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`margins` at N samples (rows of each argument): (N, constraints)."""
+        s = np.atleast_2d(s)
+        if not self.names:
+            return np.zeros((len(s), 0))
+        columns = np.hstack((s, np.atleast_2d(sdot), np.atleast_2d(lambda_A),
+                             np.atleast_2d(lambda_R), np.tile(self._p, (len(s), 1)))).T
+        return np.asarray(self._fn.map(len(s))(columns)).T.reshape(len(s), -1)

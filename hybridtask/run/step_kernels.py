@@ -18,7 +18,7 @@ the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` + the
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import NamedTuple, TypeVar
 
 import casadi as ca
@@ -35,7 +35,7 @@ from hybridtask.model.robot_terms import (
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.state import State, Work
 
-__all__ = ["SampleKernels", "StepOutput"]
+__all__ = ["Chain", "ChainOutput", "SampleKernels", "StepOutput"]
 
 Array = NDArray[np.float64]
 Sym = TypeVar("Sym", ca.SX, ca.MX)
@@ -103,6 +103,9 @@ class SampleKernels:
         self._p = np.concatenate((env.p_values, robot.placement))
         env_fn = ca.Function("env", [env.s_symbol, env.sdot_symbol, p],
                              [sym.T, sym.position, sym.rotation])
+        # Γ(s), T and Y_R at the sample, for the checks (11), (15) and Remark 7
+        self._env_terms = ca.Function("env_checks", [env.s_symbol, env.sdot_symbol, p],
+                                      [sym.T, sym.position, sym.rotation, sym.Y_R])
         control_fn = self.coupled._control.function
         forward_fn = self.coupled._forward.function
 
@@ -124,6 +127,8 @@ class SampleKernels:
             fns.append(self._build_control(pose, control_fn, robot_in, p, r))
         compiled = compiled_functions(fns) if compile_c else fns
         self._step = _Call(compiled[0], self._step_sizes)
+        self._chains: dict[int, Chain] = {}
+        self._repeats: dict[int, tuple[BufferedFunction, int]] = {}
         if with_control:
             self._control = _Call(compiled[1], self._control_sizes)
 
@@ -139,7 +144,8 @@ class SampleKernels:
         w = ca.SX.sym("objective_inputs", self.coupled.objective.input_size(n))
         ctl = control_fn(ca.vertcat(*robot_in(q, qd, s, sd, r), *extra, q, qd, w, p))
         J0, p0, R0 = pose(q, r)
-        outs = [ctl, ca.vec(J0), p0, ca.vec(R0)]
+        env = self._env_terms(s, sd, p)
+        outs = [ctl, ca.vec(J0), p0, ca.vec(R0), *(ca.vec(x) for x in env)]
         self._control_sizes = [int(o.numel()) for o in outs]
         self._ctl_layout = [(o if o[1] > 1 else (o[0],))
                             for o in self.coupled._control.shapes]
@@ -196,18 +202,49 @@ class SampleKernels:
     def control(self, x: State, s_ref: ArrayLike, sdot_ref: ArrayLike, sddot_ref: ArrayLike,
                 kp: float, kd: float, lambda_A: ArrayLike, lambda_R: ArrayLike,
                 objective_inputs: ArrayLike) -> tuple[ControlKernelOutput, dict[str, Array]]:
-        """The hybrid law at x; also J and k(q) there (for the checks)."""
-        ctl, J, p, R = self._control(x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref, sddot_ref,
-                                     np.array([kp, kd]), lambda_A, lambda_R, objective_inputs,
-                                     self._p)
+        """The hybrid law at x; also J, k(q), T, Γ(s) and Y_R there (for the checks)."""
+        ctl, J, p, R, T, p_G, R_G, Y_R = self._control(
+            x.q, x.qdot, x.s, x.sdot, s_ref, sdot_ref, sddot_ref, np.array([kp, kd]), lambda_A,
+            lambda_R, objective_inputs, self._p)
         parts, j = [], 0
         for shape, size in zip(self._ctl_layout, self.coupled._control.sizes, strict=True):
             block = ctl[j:j + size]
             parts.append(block.reshape(shape, order="F") if len(shape) == 2 else block)
             j += size
+        n, e = self.n, self.e
         return ControlKernelOutput(*parts), {
-            "J": J.reshape((6, self.n), order="F"), "position": p,
-            "rotation": R.reshape((3, 3), order="F")}
+            "J": J.reshape((6, n), order="F"), "position": p,
+            "rotation": R.reshape((3, 3), order="F"), "T": T.reshape((6, e), order="F"),
+            "env_position": p_G, "env_rotation": R_G.reshape((3, 3), order="F"),
+            "Y_R": Y_R.reshape((6, 6 - e), order="F")}
+
+    def steps(self, x: State, u: ArrayLike, h: float, count: int) -> tuple[State, Array, float]:
+        """``count`` RK4 steps of h [s] with u [N·m] held, one call: the state after them,
+        their work (summed, :class:`Work`'s order) [J] and the last step's drift."""
+        if count not in self._repeats:
+            nx = 2 * self.n + 2 * self.e
+            xs = ca.MX.sym("x", nx)
+            c = ca.MX.sym("c", self._step.fn.nnz_in(0) - nx)
+            out = self._step.fn(ca.vertcat(xs, c))
+            many = ca.Function("step", [xs, c], [out[:nx], out[nx:]]).mapaccum(
+                "steps", count)
+            v = ca.MX.sym("v", nx + c.numel())
+            X_, Y_ = many(v[:nx], v[nx:])
+            self._repeats[count] = (BufferedFunction(ca.Function(
+                "steps_buffered", [v], [ca.vertcat(X_[:, -1], ca.vec(Y_))])), nx)
+        call, nx = self._repeats[count]
+        res = call(x.q, x.qdot, x.s, x.sdot, u, [h], self._p)
+        Y = res[nx:].reshape((count, -1))
+        at = sum(self._step_sizes[4:8])
+        n, e = self.n, self.e
+        state = State(*np.split(res[:nx], np.cumsum([n, n, e])[:3]))
+        return state, Y[:, at:at + 4].sum(axis=0), float(Y[-1, -1])
+
+    def chain(self, samples: int) -> Chain:
+        """The law, the torques and the step for ``samples`` consecutive samples, one call."""
+        if samples not in self._chains:
+            self._chains[samples] = Chain(self, samples)
+        return self._chains[samples]
 
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
@@ -216,3 +253,108 @@ class SampleKernels:
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
                           Work(*work.tolist()), mean, float(drift[0]), self._step.finite)
+
+
+class ChainOutput(NamedTuple):
+    """``samples`` consecutive samples of :class:`Chain`, one row per sample."""
+
+    start: dict[str, Array]  # the state at each sample: q, qdot, s, sdot
+    control: dict[str, Array]  # the law's outputs (ControlKernelOutput's fields) and the
+    # checks' inputs at the sample: J, position, rotation (k(q)), T, env_position, env_rotation
+    # (Γ(s)), Y_R
+    step: dict[str, Array]  # the step's: qddot, sddot, lambda (λ_A; λ_R), F, work, mean, drift
+    ends: Array  # after each sample's step: the state and the next ZOH bias (q, q̇, s, ṡ, b)
+
+    def head(self, rows: int) -> ChainOutput:
+        """The first ``rows`` samples."""
+        start, control, step = ({k: v[:rows] for k, v in part.items()} for part in
+                                 (self.start, self.control, self.step))
+        return ChainOutput(start, control, step, self.ends[:rows])
+
+
+_CONTROL_EXTRA = ("J", "position", "rotation", "T", "env_position", "env_rotation", "Y_R")
+_STEP_NAMES = ("qddot", "sddot", "lambda", "F", "work", "mean", "drift")
+
+
+class Chain:
+    """The hybrid law, its closed-form torques and the RK4 step, chained over N samples.
+
+    One call evaluates, for each sample in turn, :meth:`SampleKernels.control` at the state
+    (with the zero-order-hold bias added to the held acceleration), the closed-form torques
+    and :meth:`SampleKernels.step` under them, the next bias b = (s̈_cmd − mean s̈) on the
+    tracked coordinates, and passes the state on (``Function.mapaccum`` of the two compiled
+    functions: no code is generated for it). Torques outside the limits need the QP, which
+    the chain does not solve: the caller keeps the samples before the first such sample.
+    """
+
+    def __init__(self, kernels: SampleKernels, samples: int) -> None:
+        n, e, d = kernels.n, kernels.e, kernels.d
+        self.samples = samples
+        nx, n_ref = 2 * n + 3 * e, 3 * e + d + 6 - e
+        n_w = kernels.coupled.objective.input_size(n)
+        n_c = 2 + n_w + kernels._p.size + 1 + e
+        xa, ref, c = ca.MX.sym("x", nx), ca.MX.sym("ref", n_ref), ca.MX.sym("const", n_c)
+        state, bias = xa[:2 * n + 2 * e], xa[2 * n + 2 * e:]
+        gains, w = c[:2], c[2:2 + n_w]
+        pr = c[2 + n_w:2 + n_w + kernels._p.size]
+        h, tracked = c[n_c - 1 - e], c[n_c - e:]
+        ctl = kernels._control.fn(ca.vertcat(state, ref[:2 * e], ref[2 * e:3 * e] + bias, gains,
+                                             ref[3 * e:], w, pr))
+        step = kernels._step.fn(ca.vertcat(state, ctl[:n], h, pr))
+        names = (*ControlKernelOutput._fields, *_CONTROL_EXTRA)
+        shapes = [*kernels._ctl_layout, (6, n), (3,), (3, 3), (6, e), (3,), (3, 3), (6, 6 - e)]
+        self._control_layout = _layout(names, shapes)
+        s_sizes = kernels._step_sizes[4:]
+        self._step_layout = _layout(_STEP_NAMES, [(m,) for m in s_sizes])
+        at = dict(self._control_layout)["sddot"][0]
+        mean_at = 2 * n + 2 * e + sum(s_sizes[:5])
+        x_next = ca.vertcat(step[:2 * n + 2 * e], tracked * (ctl[at:at + e]
+                                                             - step[mean_at:mean_at + e]))
+        one = ca.Function("sample", [xa, ref, c], [x_next, ca.vertcat(ctl, step[2 * n + 2 * e:])])
+        many = one.mapaccum("chain", samples)
+        v = ca.MX.sym("v", nx + n_ref * samples + n_c)
+        X, Y = many(v[:nx], ca.reshape(v[nx:nx + n_ref * samples], n_ref, samples),
+                    v[nx + n_ref * samples:])
+        self._nx, self._ny = nx, int(ctl.numel() + step.numel()) - 2 * n - 2 * e
+        self._call = BufferedFunction(ca.Function("chain_buffered", [v], [ca.vertcat(
+            ca.vec(X), ca.vec(Y))]))
+        self._n, self._e = n, e
+        self._constants = kernels._p
+
+    def __call__(self, x: Array, references: Array, kp: float, kd: float,
+                 objective_inputs: ArrayLike, h: float, tracked: Array) -> ChainOutput:
+        """Run the chain from ``x`` = (q, q̇, s, ṡ, bias) over ``references`` (N rows of
+        s_ref, ṡ_ref, s̈_hold, λ_A profile, λ_R)."""
+        N, n, e = self.samples, self._n, self._e
+        res = self._call(x, references.T, [kp, kd], objective_inputs, self._constants, [h],
+                         tracked)
+        X = res[:self._nx * N].reshape((N, self._nx))
+        Y = res[self._nx * N:].reshape((N, self._ny))
+        starts = np.vstack((x[None, :2 * n + 2 * e], X[:-1, :2 * n + 2 * e]))
+        start = dict(zip(("q", "qdot", "s", "sdot"), np.split(starts, np.cumsum(
+            [n, n, e])[:3], axis=1), strict=True))
+        c_size = self._control_layout[-1][1][0] + self._control_layout[-1][1][1]
+        return ChainOutput(start, _unpack(Y[:, :c_size], self._control_layout),
+                           _unpack(Y[:, c_size:], self._step_layout), X)
+
+
+def _layout(names: tuple[str, ...], shapes: Sequence[tuple[int, ...]]
+            ) -> list[tuple[str, tuple[int, int, tuple[int, ...]]]]:
+    """(name, (offset, size, shape)) of outputs laid end to end (column-major)."""
+    out, at = [], 0
+    for name, shape in zip(names, shapes, strict=True):
+        size = int(np.prod(shape))
+        out.append((name, (at, size, tuple(shape))))
+        at += size
+    return out
+
+
+def _unpack(Y: Array, layout: list[tuple[str, tuple[int, int, tuple[int, ...]]]]
+            ) -> dict[str, Array]:
+    """The rows of ``Y`` split by ``layout``: (N, *shape) each, matrices column-major."""
+    out = {}
+    for name, (at, size, shape) in layout:
+        block = Y[:, at:at + size]
+        out[name] = (block.reshape((len(Y), shape[1], shape[0])).swapaxes(1, 2)
+                     if len(shape) == 2 else block)
+    return out
