@@ -285,8 +285,10 @@ class _Plant:
         """The plant's forward dynamics (26)–(29) at x under u, and its powers [W]."""
         return self.kernels.forward(self.system.robot.terms(x.q, x.qdot), x.s, x.sdot, u)
 
-    def advance(self, x: State, u: Array, h: float) -> tuple[State, Array, float]:
-        """``substeps`` RK4 steps over h [s]: the new state, their work, the last drift."""
+    def advance(self, x: State, u: Array, h: float
+                ) -> tuple[State, ForwardDynamics, Array, float]:
+        """``substeps`` RK4 steps over h [s]: the new state, the dynamics at x under u, their
+        work, the last drift."""
         return self.fused.steps(x, u, h / self.options.substeps, self.options.substeps)
 
 
@@ -314,11 +316,11 @@ class _Record:
         self.abs_contact += abs(work[2])
         self.abs_input += abs(work[0])
 
-    def sample(self, ref: ReferenceSample, x: State, u: Array, coupling: float) -> None:
-        """Record the plant at a control sample (its dynamics under the torque applied)."""
+    def sample(self, ref: ReferenceSample, x: State, u: Array, coupling: float,
+               fd: ForwardDynamics) -> None:
+        """Record the plant at a control sample, with its dynamics fd under the torque u."""
         system = self.plant.system
         robot, env = system.robot, system.environment
-        fd, _ = self.plant.evaluate(x, u)
         lam = np.concatenate((fd.lambda_A, fd.lambda_R))
         lam_des = np.concatenate((ref.lambda_A_profile, ref.lambda_R))
         E = _energies(system, x)
@@ -404,10 +406,12 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
             else:
                 assert torques is not None
                 u = next(torques)
-            record.sample(ref, x, u, coupling)
             if i == profiles.samples - 1:
+                record.sample(ref, x, u, coupling, plant.evaluate(x, u)[0])
                 break
-            x, work, coupling = plant.advance(x, u, h)
+            x_next, fd, work, coupling_next = plant.advance(x, u, h)
+            record.sample(ref, x, u, coupling, fd)
+            x, coupling = x_next, coupling_next
             record.add_work(work)
             if hybrid is not None:
                 lam_meas = _measured_lambda(plant, nominal, x, u)

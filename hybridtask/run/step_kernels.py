@@ -218,9 +218,11 @@ class SampleKernels:
             "env_position": p_G, "env_rotation": R_G.reshape((3, 3), order="F"),
             "Y_R": Y_R.reshape((6, 6 - e), order="F")}
 
-    def steps(self, x: State, u: ArrayLike, h: float, count: int) -> tuple[State, Array, float]:
+    def steps(self, x: State, u: ArrayLike, h: float, count: int
+              ) -> tuple[State, ForwardDynamics, Array, float]:
         """``count`` RK4 steps of h [s] with u [N·m] held, one call: the state after them,
-        their work (summed, :class:`Work`'s order) [J] and the last step's drift."""
+        the dynamics at x under u, their work (summed, :class:`Work`'s order) [J] and the
+        last step's drift."""
         if count not in self._repeats:
             nx = 2 * self.n + 2 * self.e
             xs = ca.MX.sym("x", nx)
@@ -235,10 +237,12 @@ class SampleKernels:
         call, nx = self._repeats[count]
         res = call(x.q, x.qdot, x.s, x.sdot, u, [h], self._p)
         Y = res[nx:].reshape((count, -1))
+        n, e, d, k = self.n, self.e, self.d, self.k
         at = sum(self._step_sizes[4:8])
-        n, e = self.n, self.e
         state = State(*np.split(res[:nx], np.cumsum([n, n, e])[:3]))
-        return state, Y[:, at:at + 4].sum(axis=0), float(Y[-1, -1])
+        first = np.split(Y[0, :at], np.cumsum([n, e, d, 6 - e])[:4])
+        return (state, ForwardDynamics(*first), Y[:, at:at + 4].sum(axis=0),
+                float(Y[-1, -1]))
 
     def chain(self, samples: int) -> Chain:
         """The law, the torques and the step for ``samples`` consecutive samples, one call."""
