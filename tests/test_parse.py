@@ -367,3 +367,12 @@ def test_every_check_is_documented() -> None:
     text = (Path(__file__).resolve().parents[1] / "docs" / "task-format.md").read_text()
     missing = [n for n in CATALOGUE if n != "constraint" and f"`{n}`" not in text]
     assert not missing, missing
+
+
+def test_checks_table_is_the_catalogue() -> None:
+    """docs/task-format.md#checks is the catalogue's own table (``checks_table``): adding or
+    changing a check without regenerating the document fails here."""
+    from hybridtask.run.checks import checks_table
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "task-format.md").read_text()
+    assert checks_table() in text

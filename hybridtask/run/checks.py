@@ -24,6 +24,7 @@ __all__ = [
     "CheckResult",
     "CheckTracker",
     "check_tolerances",
+    "checks_table",
     "conditioning",
     "conditioning_each",
     "sigma_min_each",
@@ -46,30 +47,30 @@ def _d(name: str, bound: str, tol: float, unit: str, text: str) -> tuple[str, Ch
 
 
 CATALOGUE: dict[str, CheckDefinition] = dict([
-    _d("ik_residual", "max", 1e-9, "", "‖log(k(q₀)⁻¹Γ(s₀))‖ of the initial inverse kinematics"),
-    _d("initial_velocity_residual", "max", 1e-9, "m/s", "‖J q̇₀ − T ṡ₀‖ (T ṡ₀ reachable)"),
-    _d("coupling_residual", "max", 1e-9, "", "‖log(k(q)⁻¹Γ(s))‖ (11)"),
-    _d("velocity_residual", "max", 1e-9, "m/s", "‖J q̇ − T ṡ‖ (15)"),
+    _d("ik_residual", "max", 1e-9, "m, rad", "‖log(k(q₀)⁻¹Γ(s₀))‖ of the initial inverse kinematics"),
+    _d("initial_velocity_residual", "max", 1e-9, "m/s, rad/s", "‖J q̇₀ − T ṡ₀‖ (T ṡ₀ reachable)"),
+    _d("coupling_residual", "max", 1e-9, "m, rad", "‖log(k(q)⁻¹Γ(s))‖ (11)"),
+    _d("velocity_residual", "max", 1e-9, "m/s, rad/s", "‖J q̇ − T ṡ‖ (15)"),
     _d("reciprocity_T_YR", "max", 1e-9, "", "‖TᵀY_R‖ / (‖T‖‖Y_R‖), (9)"),
     _d("reciprocity_TK_YA", "max", 1e-9, "", "‖T_KᵀY_A‖ / (‖T_K‖‖Y_A‖), (19)"),
     _d("sigma_min_T", "min", 1e-6, "", "σ_min(T): Γ full rank (5)"),
     _d("sigma_min_YR", "min", 1e-6, "", "σ_min(Y_R): reaction basis full rank (8)"),
     _d("sigma_min_Y", "min", 1e-6, "", "σ_min of [Y_A Y_R] normalized: span Y_A ∩ span Y_R = {0}"),
     _d("sigma_min_TD_YA", "min", 1e-9, "", "σ_min(T_DᵀY_A): active forces do work (20)"),
-    _d("BE_min_eigenvalue", "min", 1e-12, "", "smallest eigenvalue of B_E (10b)"),
+    _d("BE_min_eigenvalue", "min", 1e-12, "kg or kg·m²", "smallest eigenvalue of B_E (10b)"),
     _d("environment_solvable", "min", 1.0, "", "(14b) solvable for the mix of modes (1 yes, 0 no)"),
     _d("damping_sample_ratio", "max", 0.5, "",
        "h·λ_max(B⁻¹D): the fastest joint-damping mode against the sample period (ZOH)"),
     _d("mode_mismatch", "max", 1e-6, "N or N·m", "|λ_A from (36) − λ_A profile| where both given"),
-    _d("path_ik_residual", "max", 1e-9, "", "IK residual along the task (reachability)"),
-    _d("joint_limit_margin", "min", 0.0, "rad", "distance to the nearest joint position limit"),
+    _d("path_ik_residual", "max", 1e-9, "m, rad", "IK residual along the task (reachability)"),
+    _d("joint_limit_margin", "min", 0.0, "rad or m", "distance to the nearest joint position limit"),
     _d("sigma_min_J", "min", 1e-3, "", "σ_min(J): the arm is not singular (33)"),
     _d("sigma_min_JtYR", "min", 1e-6, "", "σ_min(JᵀY_R): no jamming (Remark 7)"),
     _d("cond_Q", "max", 1e8, "", "condition number of Q (24b)"),
     _d("constraint", "min", -1e-9, "", "user contact constraint margin (≥ 0 satisfied)"),
     _d("compile_completed", "min", 1.0, "", "compile reached the task's end (1) or stopped (0)"),
     _d("qp_solved", "min", 1.0, "", "the torque QP solved (1) or not (0), with its status"),
-    _d("qp_equality_residual", "max", 1e-8, "m/s²", "‖J B⁻¹ u − rhs‖ of (33)/(39)"),
+    _d("qp_equality_residual", "max", 1e-8, "m/s², rad/s²", "‖J B⁻¹ u − rhs‖ of (33)/(39)"),
     _d("torque_limit_ratio", "max", 1.0, "", "max |u_i| / effort limit_i"),
     _d("velocity_limit_ratio", "max", 1.0, "", "max |q̇_i| / velocity limit_i"),
     _d("s_tracking", "max", 1e-6, "m or rad", "max |s − s_des| over motion-driven coordinates"),
@@ -83,6 +84,19 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("energy_balance_environment", "max", 1e-6, "",
        "|∫vᵀF − Δ(K_E + P_E) − ∫ṡ_Dᵀ(∂R_E/∂ṡ_D − extra)| / ∫|vᵀF| (docs/model.md#energy-balance)"),
 ])
+
+
+def checks_table() -> str:
+    """The catalogue as the Markdown table of docs/task-format.md#checks (a test keeps the
+    document equal to it)."""
+    rows = ["| check | bound | default tolerance | unit | what |", "|---|---|---|---|---|"]
+    for name, c in CATALOGUE.items():
+        shown = "constraint.NAME" if name == "constraint" else name
+        text = c.description.replace("|", "\\|")
+        unit = f"[{c.unit}]" if c.unit else "—"
+        rows.append(f"| `{shown}` | {'≤' if c.bound == 'max' else '≥'} | {c.tolerance:g} | "
+                    f"{unit} | {text} |")
+    return "\n".join(rows) + "\n"
 
 
 @dataclass(frozen=True)
