@@ -28,11 +28,11 @@ from numpy.typing import NDArray
 
 import hybridtask.commands.compile as compiler_module
 from hybridtask.commands.compile import CompiledSample, CompileResult, compile_samples, compile_task
-from hybridtask.run.blocks import CompiledBlock
 from hybridtask.log import log_arrays, read_log
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotModel
 from hybridtask.model.system import ContactSystem, build_system
+from hybridtask.run.blocks import CompiledBlock
 from hybridtask.run.reference import TaskProfiles, task_profiles
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Expr, ProfileSpec, Task

@@ -37,6 +37,7 @@ from hybridtask.log import McapLogWriter, read_log
 from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
+from hybridtask.run.blocks import BLOCK
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.run.reference import (
     MAX_STEPS,
@@ -286,9 +287,9 @@ class _Plant:
         return self.kernels.forward(self.system.robot.terms(x.q, x.qdot), x.s, x.sdot, u)
 
     def advance(self, x: State, u: Array, h: float
-                ) -> tuple[State, ForwardDynamics, Array, float]:
+                ) -> tuple[State, ForwardDynamics, Array, float, float]:
         """``substeps`` RK4 steps over h [s]: the new state, the dynamics at x under u, their
-        work, the last drift."""
+        work, the last drift and the velocity residual (15) at the new state."""
         return self.fused.steps(x, u, h / self.options.substeps, self.options.substeps)
 
 
@@ -310,6 +311,7 @@ class _Record:
         self.abs_contact = self.abs_input = 0.0
         self.E0 = _energies(plant.system, plant.x0)
         self.writer: McapLogWriter | None = None
+        self.pending: list[tuple[float, dict[str, float]]] = []  # samples not yet tracked
 
     def add_work(self, work: Array) -> None:
         self.work += work
@@ -317,10 +319,14 @@ class _Record:
         self.abs_input += abs(work[0])
 
     def sample(self, ref: ReferenceSample, x: State, u: Array, coupling: float,
-               fd: ForwardDynamics) -> None:
-        """Record the plant at a control sample, with its dynamics fd under the torque u."""
+               fd: ForwardDynamics, velocity: float | None) -> None:
+        """Record the plant at a control sample, with its dynamics fd under the torque u and
+        its velocity residual (15) (None: computed here)."""
         system = self.plant.system
         robot, env = system.robot, system.environment
+        if velocity is None:
+            velocity = system.velocity_residual(robot.terms(x.q, x.qdot), env.terms(x.s, x.sdot),
+                                                x.qdot, x.sdot)
         lam = np.concatenate((fd.lambda_A, fd.lambda_R))
         lam_des = np.concatenate((ref.lambda_A_profile, ref.lambda_R))
         E = _energies(system, x)
@@ -333,18 +339,18 @@ class _Record:
             self.rows[key].append(np.asarray(value, dtype=float))
         checks = {
             "coupling_residual": coupling,
-            "velocity_residual": system.velocity_residual(
-                robot.terms(x.q, x.qdot), env.terms(x.s, x.sdot), x.qdot, x.sdot),
+            "velocity_residual": velocity,
             "torque_limit_ratio": float(np.max(np.abs(u) / robot.effort_limit)),
             "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[self.motion_driven],
                                            initial=0.0)),
             "sim_lambda_tracking": float(np.max(np.abs(lam - np.nan_to_num(lam_des))[
                 self.force_driven], initial=0.0)),
         }
-        for name, value in checks.items():
-            self.tracker.update(name, value, ref.t)
+        self.pending.append((ref.t, checks))
+        if len(self.pending) >= BLOCK:
+            self.track()
         if self.log is not None:
-            del checks["velocity_residual"]
+            checks = {k: v for k, v in checks.items() if k != "velocity_residual"}
             desired = desired_values(self.nominal, ref, ref.lambda_A)
             if self.writer is None:
                 self.writer = open_log(self.log, system, tuple(checks), tuple(desired))
@@ -352,6 +358,15 @@ class _Record:
                 ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(system, x),
                 s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
                 lambda_R=fd.lambda_R, desired=desired, checks=checks)
+
+    def track(self) -> None:
+        """The checks of the samples recorded since the last call, one pass per check."""
+        pending, self.pending = self.pending, []
+        if not pending:
+            return
+        times = [t for t, _ in pending]
+        for name in pending[0][1]:
+            self.tracker.update_many(name, [c[name] for _, c in pending], times)
 
     def energy_checks(self) -> None:
         """The energy balance over the whole simulation (docs/model.md#energy-balance)."""
@@ -396,7 +411,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     target = None if log is None else plan_log(log, inputs, force)
     record = _Record(plant, nominal, profiles, tracker, target)
     h = 1.0 / profiles.rate
-    x, coupling = plant.x0, 0.0
+    x, coupling, velocity = plant.x0, 0.0, None
     lam_meas = np.zeros(6 - plant.system.environment.k)
     try:
         for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
@@ -407,16 +422,17 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
                 assert torques is not None
                 u = next(torques)
             if i == profiles.samples - 1:
-                record.sample(ref, x, u, coupling, plant.evaluate(x, u)[0])
+                record.sample(ref, x, u, coupling, plant.evaluate(x, u)[0], velocity)
                 break
-            x_next, fd, work, coupling_next = plant.advance(x, u, h)
-            record.sample(ref, x, u, coupling, fd)
-            x, coupling = x_next, coupling_next
+            x_next, fd, work, coupling_next, velocity_next = plant.advance(x, u, h)
+            record.sample(ref, x, u, coupling, fd, velocity)
+            x, coupling, velocity = x_next, coupling_next, velocity_next
             record.add_work(work)
             if hybrid is not None:
                 lam_meas = _measured_lambda(plant, nominal, x, u)
             if progress is not None:
                 progress(i + 1, profiles.samples)
+        record.track()
         if record.writer is not None:
             record.writer.close({"task": nominal_task.name, "controller": options.controller,
                                  "checks": [c.to_dict() for c in tracker.results()]})

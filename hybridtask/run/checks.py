@@ -47,7 +47,8 @@ def _d(name: str, bound: str, tol: float, unit: str, text: str) -> tuple[str, Ch
 
 
 CATALOGUE: dict[str, CheckDefinition] = dict([
-    _d("ik_residual", "max", 1e-9, "m, rad", "‖log(k(q₀)⁻¹Γ(s₀))‖ of the initial inverse kinematics"),
+    _d("ik_residual", "max", 1e-9, "m, rad",
+       "‖log(k(q₀)⁻¹Γ(s₀))‖ of the initial inverse kinematics"),
     _d("initial_velocity_residual", "max", 1e-9, "m/s, rad/s", "‖J q̇₀ − T ṡ₀‖ (T ṡ₀ reachable)"),
     _d("coupling_residual", "max", 1e-9, "m, rad", "‖log(k(q)⁻¹Γ(s))‖ (11)"),
     _d("velocity_residual", "max", 1e-9, "m/s, rad/s", "‖J q̇ − T ṡ‖ (15)"),
@@ -63,7 +64,8 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
        "h·λ_max(B⁻¹D): the fastest joint-damping mode against the sample period (ZOH)"),
     _d("mode_mismatch", "max", 1e-6, "N or N·m", "|λ_A from (36) − λ_A profile| where both given"),
     _d("path_ik_residual", "max", 1e-9, "m, rad", "IK residual along the task (reachability)"),
-    _d("joint_limit_margin", "min", 0.0, "rad or m", "distance to the nearest joint position limit"),
+    _d("joint_limit_margin", "min", 0.0, "rad or m",
+       "distance to the nearest joint position limit"),
     _d("sigma_min_J", "min", 1e-3, "", "σ_min(J): the arm is not singular (33)"),
     _d("sigma_min_JtYR", "min", 1e-6, "", "σ_min(JᵀY_R): no jamming (Remark 7)"),
     _d("cond_Q", "max", 1e8, "", "condition number of Q (24b)"),

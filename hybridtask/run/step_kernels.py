@@ -188,12 +188,16 @@ class SampleKernels:
         T_new, p_G, R_G = env_fn(s_new, sd_new, p)
         error = ca.vertcat(p_G - p_k, _vee(ca.mtimes(R_G, R_k.T)))
         drift = ca.norm_2(error)  # the coupling error the step left, before its restoration
+        J_end = J_new
         if restore:
             q_new = q_new + _least_norm(J_new, error)
-            J_p, _, _ = pose(q_new, r)
-            qd_new = qd_new + _least_norm(J_p, ca.mtimes(T_new, sd_new)
-                                          - ca.mtimes(J_p, qd_new))
-        outs = [q_new, qd_new, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift]
+            J_end, _, _ = pose(q_new, r)
+            qd_new = qd_new + _least_norm(J_end, ca.mtimes(T_new, sd_new)
+                                          - ca.mtimes(J_end, qd_new))
+        # ‖J q̇ − T ṡ‖ (15) at the step's end (T at the end's s: restoration keeps s)
+        velocity = ca.norm_2(ca.mtimes(J_end, qd_new) - ca.mtimes(T_new, sd_new))
+        outs = [q_new, qd_new, s_new, sd_new, a1, b1, lam1, F1, work, (sd_new - sd) / h, drift,
+                velocity]
         self._step_sizes = [int(o.numel()) for o in outs]
         name = "zoh_rk4_step" if restore else "zoh_rk4_step_free"
         return ca.Function(name, [ca.vertcat(q, qd, s, sd, u, h, p, r)],
@@ -219,10 +223,10 @@ class SampleKernels:
             "Y_R": Y_R.reshape((6, 6 - e), order="F")}
 
     def steps(self, x: State, u: ArrayLike, h: float, count: int
-              ) -> tuple[State, ForwardDynamics, Array, float]:
+              ) -> tuple[State, ForwardDynamics, Array, float, float]:
         """``count`` RK4 steps of h [s] with u [N·m] held, one call: the state after them,
-        the dynamics at x under u, their work (summed, :class:`Work`'s order) [J] and the
-        last step's drift."""
+        the dynamics at x under u, their work (summed, :class:`Work`'s order) [J], the last
+        step's drift and ‖J q̇ − T ṡ‖ (15) after it."""
         if count not in self._repeats:
             nx = 2 * self.n + 2 * self.e
             xs = ca.MX.sym("x", nx)
@@ -237,12 +241,12 @@ class SampleKernels:
         call, nx = self._repeats[count]
         res = call(x.q, x.qdot, x.s, x.sdot, u, [h], self._p)
         Y = res[nx:].reshape((count, -1))
-        n, e, d, k = self.n, self.e, self.d, self.k
+        n, e, d = self.n, self.e, self.d
         at = sum(self._step_sizes[4:8])
         state = State(*np.split(res[:nx], np.cumsum([n, n, e])[:3]))
         first = np.split(Y[0, :at], np.cumsum([n, e, d, 6 - e])[:4])
         return (state, ForwardDynamics(*first), Y[:, at:at + 4].sum(axis=0),
-                float(Y[-1, -1]))
+                float(Y[-1, -2]), float(Y[-1, -1]))
 
     def chain(self, samples: int) -> Chain:
         """The law, the torques and the step for ``samples`` consecutive samples, one call."""
@@ -252,7 +256,7 @@ class SampleKernels:
 
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
-        q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift = self._step(
+        q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift, _ = self._step(
             x.q, x.qdot, x.s, x.sdot, u, np.array([h]), self._p)
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
@@ -277,7 +281,7 @@ class ChainOutput(NamedTuple):
 
 
 _CONTROL_EXTRA = ("J", "position", "rotation", "T", "env_position", "env_rotation", "Y_R")
-_STEP_NAMES = ("qddot", "sddot", "lambda", "F", "work", "mean", "drift")
+_STEP_NAMES = ("qddot", "sddot", "lambda", "F", "work", "mean", "drift", "velocity_residual")
 
 
 class Chain:
