@@ -1,15 +1,17 @@
-"""Benchmark of ``hybridtask compile`` (SPEC §16). A script, not a test.
+"""Benchmark of ``hybridtask compile`` (the targets of issue 8). A script, not a test.
 
 For each task it measures, in one run:
 
 - compile throughput [samples/s]: ``compile_task`` without output and with the MCAP log
   written to a temporary folder, end to end (setup included) and per sample in the steady
   state (between the first and the last progress callback);
-- the floor of the unavoidable library calls per sample: one ``RobotModel.terms(q, q̇)``
-  (Pinocchio: forward kinematics, Jacobian, J̇q̇, CRBA, NLE), one ``EnvironmentModel.terms(s,
-  ṡ)`` and one 6×6 ``np.linalg.solve``, timed with ``time.perf_counter`` over ≥ 2000
+- the Python-call floor per sample: 5 × (one ``RobotModel.terms(q, q̇)`` — Pinocchio's
+  computeAllTerms, frame Jacobian and classical J̇q̇ — and one 6×6 ``np.linalg.solve``), the
+  law's evaluation and the four of an RK4 step, timed with ``time.perf_counter`` over ≥ 2000
   repetitions at states of the compiled trajectory (read back from its MCAP log);
 - the ratio of the steady-state time per sample to that floor;
+- with ``--hour``: the crank task held for one hour at its rate (3.6 M samples at 1 kHz)
+  compiled with the MCAP log in a fresh process: wall time, peak RSS, MCAP bytes;
 - peak memory (maxrss growth over the compile, each in a fresh ``python -c`` subprocess) for
   the task and for the same task ``--long-factor`` times longer (profiles hold their last
   values), both written to MCAP: it must stay flat.
@@ -45,6 +47,7 @@ from hybridtask import __version__
 from hybridtask.commands.compile import compile_task
 from hybridtask.log import log_arrays, read_log
 from hybridtask.model.system import build_system
+from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -185,10 +188,10 @@ def floor(path: Path, log_path: Path, repeats: int) -> dict[str, float]:
             fn(i)
         return 1e6 * (time.perf_counter() - start) / repeats
 
-    def all_three(i: int) -> None:
-        robot.terms(q[i], qd[i])
-        env.terms(s[i], sd[i])
-        np.linalg.solve(mats[i], rhs[i])
+    def five_evaluations(i: int) -> None:
+        for _ in range(5):  # the law's evaluation and the RK4 step's four
+            robot.terms(q[i], qd[i])
+            np.linalg.solve(mats[i], rhs[i])
 
     return {
         "repeats": repeats,
@@ -196,7 +199,7 @@ def floor(path: Path, log_path: Path, repeats: int) -> dict[str, float]:
         "robot_terms_us": run(lambda i: robot.terms(q[i], qd[i])),
         "environment_terms_us": run(lambda i: env.terms(s[i], sd[i])),
         "solve_6x6_us": run(lambda i: np.linalg.solve(mats[i], rhs[i])),
-        "floor_us": run(all_three),
+        "floor_us": run(five_evaluations),
     }
 
 
@@ -256,9 +259,10 @@ def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
          "[µs]", "no output", "MCAP"), rows)
     lines += ["", "samples/s: end to end (setup included). µs/sample: steady state, between "
               "the first and the last sample.",
-              f"floor: one RobotModel.terms + one EnvironmentModel.terms + one 6×6 "
-              f"np.linalg.solve per sample ({meta['repeats']} repetitions at states of the "
-              "task); ratio = µs/sample / floor."]
+              "floor: 5 × (RobotModel.terms — Pinocchio's computeAllTerms, frame Jacobian "
+              "and classical J̇q̇ — + one 6×6 np.linalg.solve), the law's evaluation and the "
+              f"RK4 step's four, called from Python ({meta['repeats']} repetitions at states "
+              "of the task); ratio = µs/sample / floor. robot, env, solve: one call each."]
     mem_rows: list[Sequence[str]] = []
     for r in results:
         m = r.get("memory")
@@ -304,6 +308,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--no-memory", action="store_true", help="skip the memory runs")
     parser.add_argument("--tracemalloc", action="store_true",
                         help="also record the tracemalloc peak in the memory runs (slower)")
+    parser.add_argument("--hour", action="store_true",
+                        help="also compile crank_free_knob held for one hour at its rate, with "
+                        "the MCAP log, in a fresh process")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     args = parser.parse_args(argv)
     repeats = max(args.repeats, 2000)
@@ -326,6 +333,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                        for job in jobs}
         for (i, kind, _factor), fut in futures.items():
             results[i].setdefault("memory", {})[kind] = fut.result()
+    hour = None
+    if args.hour:
+        print("one-hour compile …", file=sys.stderr, flush=True)
+        crank = TASKS / "crank_free_knob.yaml"
+        task = load_task(crank)
+        duration = task_profiles(task, build_system(task).environment).duration
+        hour = memory(crank, 3600.0 / duration, 0.0, False)
     import pinocchio
 
     meta = {"hybridtask": __version__, "python": platform.python_version(),
@@ -334,9 +348,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             "memory_rate": (f"{args.memory_rate:g} Hz" if args.memory_rate > 0
                             else "the task's rate")}
     if args.json:
-        print(json.dumps({"meta": meta, "tasks": results}, indent=2))
+        print(json.dumps({"meta": meta, "tasks": results, "hour": hour}, indent=2))
     else:
         print(render(results, meta))
+        if hour is not None:
+            print("" if "error" in hour else (
+                f"\none hour of crank_free_knob at {hour['rate']:g} Hz with the MCAP log: "
+                f"{hour['samples']:,} samples in {hour['elapsed']:.0f} s "
+                f"({1e6 * hour['elapsed'] / hour['samples']:.1f} µs/sample), peak RSS "
+                f"{hour['rss_peak_kib'] / 1024:.0f} MiB (+{hour['growth_kib'] / 1024:.0f} MiB), "
+                f"MCAP {hour['mcap_bytes'] / 1e9:.2f} GB "
+                f"({hour['mcap_bytes'] / 3600 / 1e3:.0f} kB per task second)"))
+            if "error" in hour:
+                print(f"\none-hour compile failed: {hour['error']}")
     return 0
 
 

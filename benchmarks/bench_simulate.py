@@ -1,4 +1,4 @@
-"""Benchmark of ``hybridtask simulate`` against Pinocchio's constrained dynamics (SPEC §16).
+"""Benchmark of ``hybridtask simulate`` against Pinocchio's constrained dynamics (issue 8).
 
 A script, not a test. For the 6-R crank with a free knob (tasks/crank_free_knob.yaml, paper
 V-A) it measures, in one run:
