@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -457,3 +458,102 @@ def test_from_spec_and_error_locations(tmp_path: Path) -> None:
     with pytest.raises(RobotModelError, match="expected n = 6") as info:
         RobotModel.from_spec(bad)
     assert info.value.location == damping_at
+
+
+# ---------------------------------------------------------------------------- link poses (/tf)
+
+
+def _pinocchio_link_poses(robot: RobotModel, q: np.ndarray) -> list[tuple[str, np.ndarray,
+                                                                         np.ndarray]]:
+    """Every body frame and C by Pinocchio: (name, position, pin.Quaternion(R).coeffs())."""
+    model = robot.model
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    return [(f.name, data.oMf[i].translation.copy(),
+             pin.Quaternion(data.oMf[i].rotation).coeffs().copy())
+            for i, f in enumerate(model.frames)
+            if f.type == pin.FrameType.BODY or f.name == CONTACT_FRAME]
+
+
+@pytest.mark.parametrize("frame", ["tool0", "base_link"])  # C on the last joint, on the base
+def test_link_poses_block_equals_pinocchio(frame: str) -> None:
+    robot = RobotModel.from_urdf(ARM6, frame, tool=TOOL, base=BASE)
+    rng = np.random.default_rng(7)
+    q = np.vstack([random_q(robot, rng, margin=0.0) for _ in range(200)])
+    positions, quaternions = robot.link_poses_block(q)
+    L = len(robot.link_names)
+    assert positions.shape == (200, L, 3) and quaternions.shape == (200, L, 4)
+    for k in range(len(q)):
+        expected = _pinocchio_link_poses(robot, q[k])
+        assert robot.link_names == tuple(name for name, _, _ in expected)
+        np.testing.assert_allclose(positions[k], [p for _, p, _ in expected], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(quaternions[k], [x for _, _, x in expected], rtol=0,
+                                   atol=1e-14)
+    assert robot.link_names[-1] == CONTACT_FRAME
+    single = robot.link_poses(q[3])
+    assert [name for name, _, _ in single] == list(robot.link_names)
+    np.testing.assert_array_equal([p for _, p, _ in single], positions[3])
+    np.testing.assert_array_equal([x for _, _, x in single], quaternions[3])
+    # another block size gives the same numbers
+    again, _ = robot.link_poses_block(q[:5])
+    np.testing.assert_array_equal(again, positions[:5])
+    empty = robot.link_poses_block(np.zeros((0, robot.n)))
+    assert empty[0].shape == (0, L, 3) and empty[1].shape == (0, L, 4)
+    with pytest.raises(ValueError, match="shape"):
+        robot.link_poses_block(q[0])
+
+
+def test_link_poses_block_of_each_arm(robot: RobotModel) -> None:
+    rng = np.random.default_rng(8)
+    q = np.vstack([random_q(robot, rng) for _ in range(50)])
+    positions, quaternions = robot.link_poses_block(q)
+    for k in range(len(q)):
+        expected = _pinocchio_link_poses(robot, q[k])
+        np.testing.assert_allclose(positions[k], [p for _, p, _ in expected], rtol=0, atol=1e-14)
+        np.testing.assert_allclose(quaternions[k], [x for _, _, x in expected], rtol=0,
+                                   atol=1e-14)
+
+
+def test_quaternion_of_is_eigens_algorithm() -> None:
+    """Bit for bit pin.Quaternion(R).coeffs(), in each of the four branches (trace > 0, else
+    the largest diagonal entry 0, 1 or 2)."""
+    import casadi as ca
+
+    from hybridtask.model.robot_terms import quaternion_of
+
+    R = ca.SX.sym("R", 3, 3)
+    fn = ca.Function("quaternion", [R], [quaternion_of(R)])
+    rng = np.random.default_rng(3)
+    branches: set[int] = set()
+    for k in range(4000):
+        axis = rng.standard_normal(3)
+        axis /= np.linalg.norm(axis)
+        angle = (rng.uniform(0.0, np.pi) if k % 2 else np.pi - rng.uniform(0.0, 1e-6))
+        rotation = pin.exp3(angle * axis)
+        expected = pin.Quaternion(rotation).coeffs()
+        np.testing.assert_array_equal(np.asarray(fn(rotation)).ravel(), expected)
+        branches.add(-1 if np.trace(rotation) > 0 else int(np.argmax(np.diag(rotation))))
+    np.testing.assert_array_equal(np.asarray(fn(np.diag([1.0, -1.0, -1.0]))).ravel(),
+                                  [1.0, 0.0, 0.0, 0.0])  # a half turn: w = 0
+    assert branches == {-1, 0, 1, 2}
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not available")
+def test_link_poses_placement_is_an_input(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Another base, tool, damping and armature reuse the compiled library: gcc runs once."""
+    from hybridtask.model.robot_terms import build_phases
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    q = np.full((1, 6), 0.3)
+    phases: list[str] = []
+    with build_phases(phases.append):
+        RobotModel.from_urdf(ARM6, "tool0").link_poses_block(q)
+    assert "compiling with gcc" in phases
+    other = RobotModel.from_urdf(ARM6, "tool0", tool=TOOL, base=BASE, damping=0.3, armature=0.1)
+    phases.clear()
+    with build_phases(phases.append):
+        positions, quaternions = other.link_poses_block(q)
+    assert phases == ["generating code"]
+    expected = _pinocchio_link_poses(other, q[0])
+    np.testing.assert_allclose(positions[0], [p for _, p, _ in expected], rtol=0, atol=1e-14)
+    np.testing.assert_allclose(quaternions[0], [x for _, _, x in expected], rtol=0, atol=1e-14)

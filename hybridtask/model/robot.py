@@ -21,12 +21,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
 from hybridtask.inputs import read_input
+from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.robot_terms import compiled_function, placed_poses_function
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
 __all__ = [
@@ -276,6 +279,8 @@ class RobotModel:
         "_n",
         "_parent_frame_id",
         "_placement",
+        "_pose_blocks",
+        "_poses",
         "_seed",
         "_tool",
         "_unplaced",
@@ -299,6 +304,8 @@ class RobotModel:
     _n: int
     _parent_frame_id: int
     _placement: NDArray[np.float64]
+    _pose_blocks: dict[int, BufferedFunction]
+    _poses: ca.Function | None
     _seed: NDArray[np.float64]
     _tool: pin.SE3
     _upper: NDArray[np.float64]
@@ -547,7 +554,9 @@ class RobotModel:
         self._urdf_text = text
         self._zeros = np.zeros(n)
         self._links = tuple((f.name, i) for i, f in enumerate(model.frames)
-                            if f.type == pin.FrameType.BODY or i == frame_id)
+                            if f.type == pin.FrameType.BODY or i == frame_id)  # C last
+        self._poses = None
+        self._pose_blocks = {}
         self._upper_mask = np.triu(np.ones((n, n), dtype=bool))
         return self
 
@@ -579,6 +588,11 @@ class RobotModel:
     def joint_names(self) -> tuple[str, ...]:
         """Names of the joints, in the order of q."""
         return self._joint_names
+
+    @property
+    def link_names(self) -> tuple[str, ...]:
+        """Names of the links of :meth:`link_poses_block`, in its order: every body, then C."""
+        return tuple(name for name, _ in self._links)
 
     @property
     def lower(self) -> NDArray[np.float64]:
@@ -715,16 +729,47 @@ class RobotModel:
         return np.asarray(qdot, dtype=np.float64)
 
     def link_poses(self, q: ArrayLike) -> list[tuple[str, list[float], list[float]]]:
-        """(name, position [m], quaternion x, y, z, w) of every link and of C at q, for /tf."""
-        q = self._vec(q, "q")
-        model, data = self._model, self._data
-        pin.framesForwardKinematics(model, data, q)
-        out = []
-        for name, i in self._links:
-            M = data.oMf[i]
-            out.append((name, M.translation.tolist(),
-                        pin.Quaternion(M.rotation).coeffs().tolist()))
-        return out
+        """(name, position [m], quaternion x, y, z, w) of every link and of C at q, for /tf:
+        :meth:`link_poses_block` at one sample."""
+        positions, quaternions = self.link_poses_block(self._vec(q, "q")[None])
+        return [(name, p.tolist(), quat.tolist()) for name, p, quat
+                in zip(self.link_names, positions[0], quaternions[0], strict=True)]
+
+    def link_poses_block(self, q: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Positions (N, L, 3) [m] and quaternions (N, L, 4) (x, y, z, w, as
+        ``pin.Quaternion(R).coeffs()``) in W of the L links :attr:`link_names` at each row of
+        q (N, n) [rad, m], for /tf: one call of compiled code for the block
+        (:func:`~hybridtask.model.robot_terms.placed_poses_function` mapped over N)."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self._n:
+            raise ValueError(f"q must have shape (N, {self._n}), got {q.shape}")
+        N, L = len(q), len(self._links)
+        if not N:
+            return np.zeros((0, L, 3)), np.zeros((0, L, 4))
+        out = self._pose_block(N)(q.T, self._placement)
+        return out[:3 * L * N].reshape(N, L, 3), out[3 * L * N:].reshape(N, L, 4)
+
+    # Blocks of so many sizes are kept (a run uses one or two: its block and the last one).
+    _POSE_BLOCK_SIZES = 4
+
+    def _pose_block(self, N: int) -> BufferedFunction:
+        """(q (n×N) column-major, placement) → (positions 3×L·N, quaternions 4×L·N), the
+        library compiled (or found in the cache) at the first call."""
+        block = self._pose_blocks.get(N)
+        if block is not None:
+            return block
+        if self._poses is None:
+            self._poses = compiled_function(placed_poses_function(
+                self._unplaced, [i for _, i in self._links[:-1]], self._parent_frame_id))
+        n, x = self._n, ca.MX.sym("x", self._n * N + self._placement.size)
+        mapped = self._poses.map("link_poses_block", "serial", N, [1], [])  # placement shared
+        position, quaternion = mapped(ca.reshape(x[:n * N], n, N), x[n * N:])
+        block = BufferedFunction(ca.Function("link_poses_block", [x], [ca.vertcat(
+            ca.vec(position), ca.vec(quaternion))]))
+        if len(self._pose_blocks) >= self._POSE_BLOCK_SIZES:
+            del self._pose_blocks[next(iter(self._pose_blocks))]
+        self._pose_blocks[N] = block
+        return block
 
     def project_to_pose(
         self, q: ArrayLike, target: pin.SE3, *, tol: float = 1e-13, max_iter: int = 6

@@ -58,8 +58,10 @@ __all__ = [
     "build_phases",
     "compiled_function",
     "compiled_functions",
+    "placed_poses_function",
     "placed_robot_function",
     "placement_size",
+    "quaternion_of",
     "symbolic_robot_function",
     "symbolic_robot_terms",
 ]
@@ -667,6 +669,69 @@ def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot
     return ca.Function(name, [q, qdot, r], outputs, ["q", "qdot", "placement"],
                        list(SymbolicRobotTerms._fields), {"cse": cse})
 
+
+
+def quaternion_of(R: ca.SX) -> ca.SX:
+    """(x, y, z, w) of the rotation matrix R (3×3) by Eigen's algorithm, as
+    ``pin.Quaternion(R).coeffs()``: from the trace where it is > 0 (w > 0), else from the
+    largest diagonal entry i (that component > 0)."""
+    m = [[R[a, b] for b in range(3)] for a in range(3)]
+    trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
+    t = ca.sqrt(trace + 1.0)
+    half = 0.5 / t
+    from_trace = ca.vertcat((m[2][1] - m[1][2]) * half, (m[0][2] - m[2][0]) * half,
+                            (m[1][0] - m[0][1]) * half, 0.5 * t)
+    by_axis = []
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        ti = ca.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        hi = 0.5 / ti
+        xyz: list[ca.SX] = [ca.SX(0.0)] * 3
+        xyz[i] = 0.5 * ti
+        xyz[j] = (m[j][i] + m[i][j]) * hi
+        xyz[k] = (m[k][i] + m[i][k]) * hi
+        by_axis.append(ca.vertcat(*xyz, (m[k][j] - m[j][k]) * hi))
+    first = m[1][1] > m[0][0]
+    largest = ca.if_else(first, m[1][1], m[0][0])
+    diagonal = ca.if_else(m[2][2] > largest, by_axis[2],
+                          ca.if_else(first, by_axis[1], by_axis[0]))
+    return ca.if_else(trace > 0.0, from_trace, diagonal)
+
+
+def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: int, *,
+                          name: str = "link_poses", cse: bool = True) -> ca.Function:
+    """(q, r) → (position 3×L [m], quaternion 4×L (x, y, z, w)) in W of the frames
+    ``frame_ids`` of ``model`` and, last, of the contact frame C = frame ``frame_id`` · tool.
+
+    r is the input ``placement`` of :func:`placed_robot_function` (base and tool placement;
+    damping and armature are not used) and ``model`` the robot as its URDF places it: as
+    there, the numbers of a task are inputs, never constants. The quaternions are those of
+    :func:`quaternion_of`.
+    """
+    nv = int(model.nv)
+    frames = [*frame_ids, frame_id]
+    if not all(0 <= f < len(model.frames) for f in frames):
+        raise ValueError(f"frame indices {frames} out of range (model has {len(model.frames)})")
+    q = ca.SX.sym("q", int(model.nq))
+    r = ca.SX.sym("placement", placement_size(nv))
+    kin = _kinematics(_joints(model), q)
+    R_b, p_b = _rpy(r[3:6]), (r[0], r[1], r[2])
+    tool = (_rpy(r[9:12]), (r[6], r[7], r[8]))
+    positions, quaternions = [], []
+    for index, f in enumerate(frames):
+        frame = model.frames[f]
+        j = int(frame.parentJoint)
+        R_f, p_f = _mat3(frame.placement.rotation, snap=True), _vec3(frame.placement.translation)
+        if index == len(frames) - 1:  # C: the tool offset from its frame
+            p_f = _vadd(p_f, _matvec(R_f, tool[1]))
+            R_f = _matmul(R_f, tool[0])
+        R_j, p_j = kin.rotation[j], kin.position[j]
+        R = _matmul(R_b, _matmul(R_j, R_f))
+        p = _vadd(p_b, _matvec(R_b, _vadd(_matvec(R_j, p_f), p_j)))
+        positions.append(_sx_vector(p))
+        quaternions.append(quaternion_of(_sx_matrix(R)))
+    return ca.Function(name, [q, r], [ca.horzcat(*positions), ca.horzcat(*quaternions)],
+                       ["q", "placement"], ["position", "quaternion"], {"cse": cse})
 
 # ----------------------------------------------------------------------------- C code generation
 
