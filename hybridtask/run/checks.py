@@ -26,6 +26,7 @@ __all__ = [
     "check_tolerances",
     "conditioning",
     "conditioning_each",
+    "coupling_residuals",
     "sigma_min_each",
 ]
 
@@ -186,23 +187,88 @@ class CheckTracker:
         return out
 
 
+# Below this rotation angle [rad], β of the log (docs/model.md) by its series: 1 − α cancels.
+_SERIES_ANGLE = 1e-3
+
+
+def coupling_residuals(p_k: NDArray[np.float64], R_k: NDArray[np.float64],
+                       p_G: NDArray[np.float64], R_G: NDArray[np.float64]
+                       ) -> NDArray[np.float64]:
+    """‖log₆(M_k⁻¹ M_G)‖ (11) for stacks of poses M = (p (N, 3) [m], R (N, 3, 3)), k = k(q)
+    and G = Γ(s): ``np.linalg.norm(pin.log6(M_k.actInv(M_G)).vector)`` per sample.
+
+    With (R, p) = M_k⁻¹ M_G, the angle θ = atan2(‖vee(R − Rᵀ)‖/2, (tr R − 1)/2) ∈ [0, π] and
+    the rotation vector ω = θ a, log₆ = (v, ω) with v = α p − ½ ω × p + β (ω·p) ω,
+    α = (θ/2) cot(θ/2), β = (1 − α)/θ² (series below 1e-3 rad). The three terms of v are
+    orthogonal in pairs but for the first and last, so ‖v‖² = α²‖p‖² + (2αβ + β²θ²)(ω·p)²
+    + ¼(θ²‖p‖² − (ω·p)²) needs only (ω·p)², from R − Rᵀ for θ < π/2 and from
+    pᵀRp = cos θ ‖p‖² + (1 − cos θ)(a·p)² beyond: exact to rounding (a few 1e-16 relative to
+    ‖p‖ + θ) at every angle, a half turn included, where the axis's sign is undefined.
+    """
+    R = np.swapaxes(R_k, 1, 2) @ R_G
+    p = np.einsum("nji,nj->ni", R_k, p_G - p_k)
+    w = np.stack((R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]),
+                 axis=1)  # 2 sin θ a
+    sin = 0.5 * np.sqrt(np.einsum("ni,ni->n", w, w))
+    cos = 0.5 * (R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2] - 1.0)
+    theta = np.arctan2(sin, cos)
+    t2 = theta * theta
+    pp = np.einsum("ni,ni->n", p, p)
+    with np.errstate(divide="ignore", invalid="ignore"):  # in the branches not taken
+        skew = 0.5 * np.where(sin > 0.0, theta / sin, 1.0) * np.einsum("ni,ni->n", w, p)
+        symmetric = t2 * (np.einsum("ni,nij,nj->n", p, R, p) - cos * pp) / (1.0 - cos)
+        wp2 = np.where(cos > 0.0, skew * skew, symmetric)  # (ω·p)²
+        small = theta < _SERIES_ANGLE
+        series = 1.0 / 12.0 + t2 * (1.0 / 720.0 + t2 / 30240.0)
+        alpha = np.where(small, 1.0 - t2 * series, 0.5 * theta / np.tan(0.5 * theta))
+        beta = np.where(small, series, (1.0 - alpha) / t2)
+    v2 = (alpha * alpha * pp + (2.0 * alpha * beta + beta * beta * t2) * wp2
+          + 0.25 * np.maximum(t2 * pp - wp2, 0.0))
+    return np.asarray(np.sqrt(t2 + np.maximum(v2, 0.0)), dtype=float)
+
+
+# Below this σ_min/σ_max the eigenvalues of the Gram matrix, whose rounding is ε σ_max², would
+# lose more than ~1e-10 of σ_min: such matrices are decomposed by SVD instead.
+_GRAM_RATIO = 1e-3
+
+
+def _extreme_singular_values(A: NDArray[np.float64]
+                             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(σ_min, σ_max) of each matrix of a stack (N, r, c), r, c ≥ 1: the square roots of the
+    extreme eigenvalues of the Gram matrix of the smaller side (AᵀA or AAᵀ); where
+    σ_min < 1e-3 σ_max, by SVD. Relative error: ≲ ε (σ_max/σ_min)² ≤ ~1e-10 from the Gram
+    matrix, ~ε σ_max/σ_min from the SVD (ε = 2.2e-16)."""
+    At = np.swapaxes(A, 1, 2)
+    eigenvalues = np.linalg.eigvalsh(At @ A if A.shape[2] <= A.shape[1] else A @ At)
+    low, high = eigenvalues[:, 0], eigenvalues[:, -1]
+    smallest, largest = np.sqrt(np.maximum(low, 0.0)), np.sqrt(np.maximum(high, 0.0))
+    redo = ~(low >= _GRAM_RATIO**2 * high)  # ill-conditioned, zero or not finite
+    if redo.any():
+        sigma = np.linalg.svd(A[redo], compute_uv=False)
+        smallest[redo], largest[redo] = sigma[:, -1], sigma[:, 0]
+    return smallest, largest
+
+
 def sigma_min_each(A: NDArray[np.float64]) -> NDArray[np.float64]:
-    """σ_min of each matrix of a stack (N, r, c) [inf for an empty one]."""
+    """σ_min of each matrix of a stack (N, r, c) [inf for an empty one], to the accuracy of
+    :func:`_extreme_singular_values`."""
     if not A.shape[1] or not A.shape[2]:
         return np.full(len(A), math.inf)
-    return np.asarray(np.linalg.svd(A, compute_uv=False)[:, -1], dtype=float)
+    return _extreme_singular_values(A)[0]
 
 
 def conditioning_each(J: NDArray[np.float64], Q: NDArray[np.float64],
                       Y_R: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
-    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) of stacks of N samples, by
-    stacked SVDs; cond(Q) is inf where Q is not finite (B or B_E singular); no σ_min(JᵀY_R)
-    without reaction directions."""
+    """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) of stacks of N samples, from
+    the eigenvalues of Gram matrices (:func:`_extreme_singular_values`: relative error
+    ≤ ~1e-10, by SVD where σ_min < 1e-3 σ_max, so cond(Q) to ~ε cond(Q)² up to 1e3 and
+    ~ε cond(Q) beyond); cond(Q) is inf where Q is not finite (B or B_E singular) or
+    singular; no σ_min(JᵀY_R) without reaction directions."""
     out = {"sigma_min_J": sigma_min_each(J)}
     if np.all(np.isfinite(Q)):
-        sigma_Q = np.linalg.svd(Q, compute_uv=False)
-        with np.errstate(divide="ignore"):
-            out["cond_Q"] = np.where(sigma_Q[:, -1] > 0, sigma_Q[:, 0] / sigma_Q[:, -1], np.inf)
+        low, high = _extreme_singular_values(Q)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out["cond_Q"] = np.where(low > 0, high / low, np.inf)
     else:
         out["cond_Q"] = np.full(len(Q), math.inf)
     if Y_R.shape[2]:
