@@ -557,3 +557,22 @@ def test_link_poses_placement_is_an_input(tmp_path: Path, monkeypatch: pytest.Mo
     expected = _pinocchio_link_poses(other, q[0])
     np.testing.assert_allclose(positions[0], [p for _, p, _ in expected], rtol=0, atol=1e-14)
     np.testing.assert_allclose(quaternions[0], [x for _, _, x in expected], rtol=0, atol=1e-14)
+
+
+def test_quaternions_of_a_block_are_eigens_algorithm() -> None:
+    """numpy's quaternions of a stack: bit for bit pin.Quaternion(R).coeffs(), every branch."""
+    from hybridtask.model.se3 import quaternions
+
+    rng = np.random.default_rng(4)
+    axes = rng.standard_normal((4000, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.where(np.arange(4000) % 2, rng.uniform(0.0, np.pi, 4000),
+                      np.pi - rng.uniform(0.0, 1e-6, 4000))
+    R = np.array([pin.exp3(a * x) for a, x in zip(angles, axes, strict=True)])
+    R[0] = np.diag([1.0, -1.0, -1.0])
+    R[1] = np.eye(3)
+    got = quaternions(R)
+    np.testing.assert_array_equal(got, [pin.Quaternion(r).coeffs() for r in R])
+    branches = {-1 if np.trace(r) > 0 else int(np.argmax(np.diag(r))) for r in R}
+    assert branches == {-1, 0, 1, 2}
+    assert quaternions(np.zeros((0, 3, 3))).shape == (0, 4)
