@@ -187,7 +187,7 @@ class CheckTracker:
         return out
 
 
-# Below this rotation angle [rad], β of the log (docs/model.md) by its series: 1 − α cancels.
+# Below this rotation angle [rad], β of the log by its series (in (1 − α)/θ², 1 − α cancels).
 _SERIES_ANGLE = 1e-3
 
 
@@ -199,11 +199,11 @@ def coupling_residuals(p_k: NDArray[np.float64], R_k: NDArray[np.float64],
 
     With (R, p) = M_k⁻¹ M_G, the angle θ = atan2(‖vee(R − Rᵀ)‖/2, (tr R − 1)/2) ∈ [0, π] and
     the rotation vector ω = θ a, log₆ = (v, ω) with v = α p − ½ ω × p + β (ω·p) ω,
-    α = (θ/2) cot(θ/2), β = (1 − α)/θ² (series below 1e-3 rad). The three terms of v are
-    orthogonal in pairs but for the first and last, so ‖v‖² = α²‖p‖² + (2αβ + β²θ²)(ω·p)²
-    + ¼(θ²‖p‖² − (ω·p)²) needs only (ω·p)², from R − Rᵀ for θ < π/2 and from
-    pᵀRp = cos θ ‖p‖² + (1 − cos θ)(a·p)² beyond: exact to rounding (a few 1e-16 relative to
-    ‖p‖ + θ) at every angle, a half turn included, where the axis's sign is undefined.
+    α = (θ/2) cot(θ/2), β = (1 − α)/θ² (series below 1e-3 rad). ω × p is orthogonal to p
+    and ω, so ‖v‖² = α²‖p‖² + (2αβ + β²θ²)(ω·p)² + ¼(θ²‖p‖² − (ω·p)²) needs only (ω·p)²:
+    from R − Rᵀ for θ < π/2, from pᵀRp = cos θ ‖p‖² + (1 − cos θ)(a·p)² beyond, so no axis
+    (whose sign a half turn leaves undefined) is needed. Exact to rounding at every angle:
+    within ~1e-15 (‖p‖ + θ) of the true norm (Pinocchio's acos loses up to ~1e-10).
     """
     R = np.swapaxes(R_k, 1, 2) @ R_G
     p = np.einsum("nji,nj->ni", R_k, p_G - p_k)
@@ -236,7 +236,7 @@ def _extreme_singular_values(A: NDArray[np.float64]
                              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(σ_min, σ_max) of each matrix of a stack (N, r, c), r, c ≥ 1: the square roots of the
     extreme eigenvalues of the Gram matrix of the smaller side (AᵀA or AAᵀ); where
-    σ_min < 1e-3 σ_max, by SVD. Relative error: ≲ ε (σ_max/σ_min)² ≤ ~1e-10 from the Gram
+    σ_min < 1e-3 σ_max, by SVD. Relative error: ≲ ε (σ_max/σ_min)² ≤ ~2e-10 from the Gram
     matrix, ~ε σ_max/σ_min from the SVD (ε = 2.2e-16)."""
     At = np.swapaxes(A, 1, 2)
     eigenvalues = np.linalg.eigvalsh(At @ A if A.shape[2] <= A.shape[1] else A @ At)
@@ -261,7 +261,7 @@ def conditioning_each(J: NDArray[np.float64], Q: NDArray[np.float64],
                       Y_R: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
     """σ_min(J), cond(Q) and σ_min(JᵀY_R) (Remark 7: jamming) of stacks of N samples, from
     the eigenvalues of Gram matrices (:func:`_extreme_singular_values`: relative error
-    ≤ ~1e-10, by SVD where σ_min < 1e-3 σ_max, so cond(Q) to ~ε cond(Q)² up to 1e3 and
+    ≤ ~2e-10, by SVD where σ_min < 1e-3 σ_max, so cond(Q) to ~ε cond(Q)² up to 1e3 and
     ~ε cond(Q) beyond); cond(Q) is inf where Q is not finite (B or B_E singular) or
     singular; no σ_min(JᵀY_R) without reaction directions."""
     out = {"sigma_min_J": sigma_min_each(J)}
