@@ -739,7 +739,11 @@ class RobotModel:
         """Positions (N, L, 3) [m] and quaternions (N, L, 4) (x, y, z, w, as
         ``pin.Quaternion(R).coeffs()``) in W of the L links :attr:`link_names` at each row of
         q (N, n) [rad, m], for /tf: one call of compiled code for the block
-        (:func:`~hybridtask.model.robot_terms.placed_poses_function` mapped over N)."""
+        (:func:`~hybridtask.model.robot_terms.placed_poses_function` mapped over N).
+
+        Equal to Pinocchio's framesForwardKinematics to rounding (1e-15); where R is within
+        rounding of a switch of Eigen's branches (trace 0, two equal largest diagonal entries),
+        the quaternion may be Pinocchio's negated: the same rotation."""
         q = np.asarray(q, dtype=np.float64)
         if q.ndim != 2 or q.shape[1] != self._n:
             raise ValueError(f"q must have shape (N, {self._n}), got {q.shape}")

@@ -27,6 +27,9 @@ matrices and axes within 1e-15 of 0 or ±1 (e.g. cos(π/2) from a URDF ``rpy``) 
 0 or ±1, and inertia-tensor entries below 1e-15 of the tensor's largest one to 0; that changes
 nothing beyond the rounding of Pinocchio's own arithmetic.
 
+:func:`placed_poses_function` gives the poses in W of the links for /tf, with the quaternions
+of Eigen's algorithm (:func:`quaternion_of`), the task's placement numbers as inputs too.
+
 :func:`compiled_functions` optionally turns CasADi functions into C, compiles them with gcc
 (in parallel) into shared libraries cached under ``~/.cache/hybridtask/`` and loads them with
 ``ca.external``.
@@ -670,7 +673,6 @@ def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot
                        list(SymbolicRobotTerms._fields), {"cse": cse})
 
 
-
 def quaternion_of(R: ca.SX) -> ca.SX:
     """(x, y, z, w) of the rotation matrix R (3×3) by Eigen's algorithm, as
     ``pin.Quaternion(R).coeffs()``: from the trace where it is > 0 (w > 0), else from the
@@ -700,7 +702,7 @@ def quaternion_of(R: ca.SX) -> ca.SX:
 
 def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: int, *,
                           name: str = "link_poses", cse: bool = True) -> ca.Function:
-    """(q, r) → (position 3×L [m], quaternion 4×L (x, y, z, w)) in W of the frames
+    """(q [rad, m], r) → (position 3×L [m], quaternion 4×L (x, y, z, w)) in W of the frames
     ``frame_ids`` of ``model`` and, last, of the contact frame C = frame ``frame_id`` · tool.
 
     r is the input ``placement`` of :func:`placed_robot_function` (base and tool placement;
@@ -732,6 +734,7 @@ def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: 
         quaternions.append(quaternion_of(_sx_matrix(R)))
     return ca.Function(name, [q, r], [ca.horzcat(*positions), ca.horzcat(*quaternions)],
                        ["q", "placement"], ["position", "quaternion"], {"cse": cse})
+
 
 # ----------------------------------------------------------------------------- C code generation
 
