@@ -536,6 +536,11 @@ def test_quaternion_of_is_eigens_algorithm() -> None:
     np.testing.assert_array_equal(np.asarray(fn(np.diag([1.0, -1.0, -1.0]))).ravel(),
                                   [1.0, 0.0, 0.0, 0.0])  # a half turn: w = 0
     assert branches == {-1, 0, 1, 2}
+    several = [pin.exp3(np.pi * (1.0 - 1e-3 * k) * np.eye(3)[k % 3]) for k in range(5)]
+    side_by_side = ca.SX.sym("R", 3, 15)
+    block = ca.Function("quaternions", [side_by_side], [quaternion_of(side_by_side)])
+    np.testing.assert_array_equal(np.asarray(block(np.hstack(several))).T,
+                                  [pin.Quaternion(x).coeffs() for x in several])
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not available")

@@ -674,10 +674,10 @@ def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot
 
 
 def quaternion_of(R: ca.SX) -> ca.SX:
-    """(x, y, z, w) of the rotation matrix R (3×3) by Eigen's algorithm, as
-    ``pin.Quaternion(R).coeffs()``: from the trace where it is > 0 (w > 0), else from the
-    largest diagonal entry i (that component > 0)."""
-    m = [[R[a, b] for b in range(3)] for a in range(3)]
+    """(x, y, z, w) (4×L) of the rotation matrices R = [R₁ … R_L] (3×3L) by Eigen's
+    algorithm, as ``pin.Quaternion(Rᵢ).coeffs()``: from the trace where it is > 0 (w > 0),
+    else from the largest diagonal entry i (that component > 0)."""
+    m = [[R[a, b::3] for b in range(3)] for a in range(3)]  # entry (a, b) of each, 1×L
     trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
     t = ca.sqrt(trace + 1.0)
     half = 0.5 / t
@@ -695,9 +695,9 @@ def quaternion_of(R: ca.SX) -> ca.SX:
         by_axis.append(ca.vertcat(*xyz, (m[k][j] - m[j][k]) * hi))
     first = m[1][1] > m[0][0]
     largest = ca.if_else(first, m[1][1], m[0][0])
-    diagonal = ca.if_else(m[2][2] > largest, by_axis[2],
-                          ca.if_else(first, by_axis[1], by_axis[0]))
-    return ca.if_else(trace > 0.0, from_trace, diagonal)
+    diagonal = ca.if_else(ca.repmat(m[2][2] > largest, 4, 1), by_axis[2],
+                          ca.if_else(ca.repmat(first, 4, 1), by_axis[1], by_axis[0]))
+    return ca.if_else(ca.repmat(trace > 0.0, 4, 1), from_trace, diagonal)
 
 
 def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: int, *,
@@ -717,22 +717,26 @@ def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: 
     q = ca.SX.sym("q", int(model.nq))
     r = ca.SX.sym("placement", placement_size(nv))
     kin = _kinematics(_joints(model), q)
-    R_b, p_b = _rpy(r[3:6]), (r[0], r[1], r[2])
+    R_b, p_b = _sx_matrix(_rpy(r[3:6])), r[0:3]
     tool = (_rpy(r[9:12]), (r[6], r[7], r[8]))
-    positions, quaternions = [], []
+    # Each frame in its joint's frame, then in W: [R p] = [R_b p_b] [R_j p_j] [R_f p_f].
+    R_j, p_j, R_f, p_f = [], [], [], []
     for index, f in enumerate(frames):
         frame = model.frames[f]
         j = int(frame.parentJoint)
-        R_f, p_f = _mat3(frame.placement.rotation, snap=True), _vec3(frame.placement.translation)
+        R, p = _mat3(frame.placement.rotation, snap=True), _vec3(frame.placement.translation)
         if index == len(frames) - 1:  # C: the tool offset from its frame
-            p_f = _vadd(p_f, _matvec(R_f, tool[1]))
-            R_f = _matmul(R_f, tool[0])
-        R_j, p_j = kin.rotation[j], kin.position[j]
-        R = _matmul(R_b, _matmul(R_j, R_f))
-        p = _vadd(p_b, _matvec(R_b, _vadd(_matvec(R_j, p_f), p_j)))
-        positions.append(_sx_vector(p))
-        quaternions.append(quaternion_of(_sx_matrix(R)))
-    return ca.Function(name, [q, r], [ca.horzcat(*positions), ca.horzcat(*quaternions)],
+            p = _vadd(p, _matvec(R, tool[1]))
+            R = _matmul(R, tool[0])
+        R_j.append(_sx_matrix(kin.rotation[j]))
+        p_j.append(_sx_vector(kin.position[j]))
+        R_f.append(_sx_matrix(R))
+        p_f.append(_sx_vector(p))
+    R_jf = ca.horzcat(*[ca.mtimes(a, b) for a, b in zip(R_j, R_f, strict=True)])
+    rotations = ca.mtimes(R_b, R_jf)  # 3×3L
+    local = ca.horzcat(*[ca.mtimes(a, b) + c for a, b, c in zip(R_j, p_f, p_j, strict=True)])
+    positions = ca.repmat(p_b, 1, len(frames)) + ca.mtimes(R_b, local)
+    return ca.Function(name, [q, r], [positions, quaternion_of(rotations)],
                        ["q", "placement"], ["position", "quaternion"], {"cse": cse})
 
 
