@@ -27,6 +27,9 @@ matrices and axes within 1e-15 of 0 or ±1 (e.g. cos(π/2) from a URDF ``rpy``) 
 0 or ±1, and inertia-tensor entries below 1e-15 of the tensor's largest one to 0; that changes
 nothing beyond the rounding of Pinocchio's own arithmetic.
 
+:func:`placed_poses_function` gives the poses in W of the links for /tf, with the quaternions
+of Eigen's algorithm (:func:`quaternion_of`), the task's placement numbers as inputs too.
+
 :func:`compiled_functions` optionally turns CasADi functions into C, compiles them with gcc
 (in parallel) into shared libraries cached under ``~/.cache/hybridtask/`` and loads them with
 ``ca.external``.
@@ -58,8 +61,10 @@ __all__ = [
     "build_phases",
     "compiled_function",
     "compiled_functions",
+    "placed_poses_function",
     "placed_robot_function",
     "placement_size",
+    "quaternion_of",
     "symbolic_robot_function",
     "symbolic_robot_terms",
 ]
@@ -666,6 +671,73 @@ def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot
                ca.mtimes(R, local.rotation)]
     return ca.Function(name, [q, qdot, r], outputs, ["q", "qdot", "placement"],
                        list(SymbolicRobotTerms._fields), {"cse": cse})
+
+
+def quaternion_of(R: ca.SX) -> ca.SX:
+    """(x, y, z, w) (4×L) of the rotation matrices R = [R₁ … R_L] (3×3L) by Eigen's
+    algorithm, as ``pin.Quaternion(Rᵢ).coeffs()``: from the trace where it is > 0 (w > 0),
+    else from the largest diagonal entry i (that component > 0)."""
+    m = [[R[a, b::3] for b in range(3)] for a in range(3)]  # entry (a, b) of each, 1×L
+    trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
+    t = ca.sqrt(trace + 1.0)
+    half = 0.5 / t
+    from_trace = ca.vertcat((m[2][1] - m[1][2]) * half, (m[0][2] - m[2][0]) * half,
+                            (m[1][0] - m[0][1]) * half, 0.5 * t)
+    by_axis = []
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        ti = ca.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        hi = 0.5 / ti
+        xyz: list[ca.SX] = [ca.SX(0.0)] * 3
+        xyz[i] = 0.5 * ti
+        xyz[j] = (m[j][i] + m[i][j]) * hi
+        xyz[k] = (m[k][i] + m[i][k]) * hi
+        by_axis.append(ca.vertcat(*xyz, (m[k][j] - m[j][k]) * hi))
+    first = m[1][1] > m[0][0]
+    largest = ca.if_else(first, m[1][1], m[0][0])
+    diagonal = ca.if_else(ca.repmat(m[2][2] > largest, 4, 1), by_axis[2],
+                          ca.if_else(ca.repmat(first, 4, 1), by_axis[1], by_axis[0]))
+    return ca.if_else(ca.repmat(trace > 0.0, 4, 1), from_trace, diagonal)
+
+
+def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: int, *,
+                          name: str = "link_poses", cse: bool = True) -> ca.Function:
+    """(q [rad, m], r) → (position 3×L [m], quaternion 4×L (x, y, z, w)) in W of the frames
+    ``frame_ids`` of ``model`` and, last, of the contact frame C = frame ``frame_id`` · tool.
+
+    r is the input ``placement`` of :func:`placed_robot_function` (base and tool placement;
+    damping and armature are not used) and ``model`` the robot as its URDF places it: as
+    there, the numbers of a task are inputs, never constants. The quaternions are those of
+    :func:`quaternion_of`.
+    """
+    nv = int(model.nv)
+    frames = [*frame_ids, frame_id]
+    if not all(0 <= f < len(model.frames) for f in frames):
+        raise ValueError(f"frame indices {frames} out of range (model has {len(model.frames)})")
+    q = ca.SX.sym("q", int(model.nq))
+    r = ca.SX.sym("placement", placement_size(nv))
+    kin = _kinematics(_joints(model), q)
+    R_b, p_b = _sx_matrix(_rpy(r[3:6])), r[0:3]
+    tool = (_rpy(r[9:12]), (r[6], r[7], r[8]))
+    # Each frame in its joint's frame, then in W: [R p] = [R_b p_b] [R_j p_j] [R_f p_f].
+    R_j, p_j, R_f, p_f = [], [], [], []
+    for index, f in enumerate(frames):
+        frame = model.frames[f]
+        j = int(frame.parentJoint)
+        R, p = _mat3(frame.placement.rotation, snap=True), _vec3(frame.placement.translation)
+        if index == len(frames) - 1:  # C: the tool offset from its frame
+            p = _vadd(p, _matvec(R, tool[1]))
+            R = _matmul(R, tool[0])
+        R_j.append(_sx_matrix(kin.rotation[j]))
+        p_j.append(_sx_vector(kin.position[j]))
+        R_f.append(_sx_matrix(R))
+        p_f.append(_sx_vector(p))
+    R_jf = ca.horzcat(*[ca.mtimes(a, b) for a, b in zip(R_j, R_f, strict=True)])
+    rotations = ca.mtimes(R_b, R_jf)  # 3×3L
+    local = ca.horzcat(*[ca.mtimes(a, b) + c for a, b, c in zip(R_j, p_f, p_j, strict=True)])
+    positions = ca.repmat(p_b, 1, len(frames)) + ca.mtimes(R_b, local)
+    return ca.Function(name, [q, r], [positions, quaternion_of(rotations)],
+                       ["q", "placement"], ["position", "quaternion"], {"cse": cse})
 
 
 # ----------------------------------------------------------------------------- C code generation
