@@ -17,8 +17,7 @@ from numpy.typing import NDArray
 
 from hybridtask.model.constraints import ContactConstraints
 from hybridtask.model.robot import RobotModel
-from hybridtask.run.checks import CATALOGUE, CheckDefinition, conditioning_each
-from hybridtask.run.se3 import coupling_residuals
+from hybridtask.run.checks import CATALOGUE, CheckDefinition, conditioning_each, coupling_residuals
 
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
