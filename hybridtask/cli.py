@@ -23,6 +23,7 @@ from rich.table import Table
 
 from hybridtask.errors import HybridTaskError, TaskFileError
 from hybridtask.limits import MAX_STEPS
+from hybridtask.outputs import interrupt
 
 if TYPE_CHECKING:
     import numpy as np
@@ -453,7 +454,7 @@ _received: list[int] = []
 def _interrupt(signum: int, _frame: object) -> None:
     """SIGINT, SIGTERM and SIGHUP unwind like Ctrl-C, so every temporary file is removed."""
     _received.append(signum)
-    raise KeyboardInterrupt
+    interrupt()  # now, or where the output allows it (outputs.signals_deferred)
 
 
 # click's UsageError, whether typer vendors click or depends on it: BadParameter's base.

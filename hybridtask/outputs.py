@@ -38,9 +38,11 @@ __all__ = [
     "atomic_write_bytes",
     "file_mode",
     "fsync_dir",
+    "interrupt",
     "is_devnull",
     "make_folder",
     "plan_output",
+    "raise_if_interrupted",
     "signals_deferred",
     "temporary_beside",
     "written_by_hybridtask",
@@ -150,20 +152,52 @@ def make_folder(folder: Path, what: str) -> None:
         raise TaskFileError(None, f"the folder {folder} of the {what} is not a folder")
 
 
+# signals_deferred blocks open; interrupts held back; interrupts received
+_held = {"depth": 0, "pending": 0, "received": 0}
+
+
+def interrupt() -> None:
+    """Raise KeyboardInterrupt now, or when the outermost :func:`signals_deferred` block
+    ends if one is open (the handler of SIGINT, SIGTERM and SIGHUP calls this)."""
+    _held["received"] += 1
+    if _held["depth"]:
+        _held["pending"] += 1
+        return
+    raise KeyboardInterrupt
+
+
+def raise_if_interrupted() -> None:
+    """Raise KeyboardInterrupt if :func:`interrupt` was called: the loops call this once a
+    block, in case a library swallowed the first one (CasADi checks for signals and turns the
+    handler's exception into its own error, which it may ignore)."""
+    if _held["received"]:
+        raise KeyboardInterrupt
+
+
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
     """SIGINT, SIGTERM and SIGHUP held back until the block ends: a temporary file and what
-    removes it come into being together, so an interrupt can never fall between the two."""
+    removes it come into being together, so an interrupt can never fall between the two.
+
+    The signals are blocked in this thread (pthread_sigmask), and an interrupt delivered
+    through another thread while the block runs (Python runs its handler in the main thread
+    at the next bytecode, perhaps inside a callback from the Foxglove SDK) is raised when the
+    block ends (:func:`interrupt`)."""
     if (not hasattr(signal, "pthread_sigmask")
             or threading.current_thread() is not threading.main_thread()):
         yield
         return
     held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM,
                                                      signal.SIGHUP})
+    _held["depth"] += 1
     try:
         yield
     finally:
         signal.pthread_sigmask(signal.SIG_SETMASK, held)
+        _held["depth"] -= 1
+        if not _held["depth"] and _held["pending"]:
+            _held["pending"] = 0
+            raise KeyboardInterrupt
 
 
 def temporary_beside(path: Path) -> tuple[int, str]:

@@ -232,3 +232,23 @@ def test_simulate_interrupted_leaves_no_folder(ws: Path) -> None:
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "interrupted (SIGTERM)" in err and "Traceback" not in err
     assert not (ws / "R").exists()
+
+
+def test_an_interrupt_is_held_back_in_a_deferred_block_and_never_lost(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The signal handler's interrupt inside ``signals_deferred`` (delivered through another
+    thread, run inside an SDK callback) is raised when the block ends; one a library
+    swallowed is raised again at the loops' next checkpoint."""
+    from hybridtask import outputs
+
+    monkeypatch.setattr(outputs, "_held", {"depth": 0, "pending": 0, "received": 0})
+    outputs.raise_if_interrupted()  # nothing received: no effect
+    ran = []
+    with pytest.raises(KeyboardInterrupt), outputs.signals_deferred():
+        with outputs.signals_deferred():
+            outputs.interrupt()  # held back until the outermost block ends
+            ran.append("inner")
+        ran.append("outer")
+    assert ran == ["inner", "outer"]
+    with pytest.raises(KeyboardInterrupt):
+        outputs.raise_if_interrupted()

@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
 from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.outputs import Output, make_folder, plan_output
+from hybridtask.outputs import Output, make_folder, plan_output, raise_if_interrupted
 from hybridtask.run.blocks import (
     CompiledBlock,
     CompiledSample,
@@ -245,6 +245,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
                 for block in compile_blocks(system, profiles, objective=objective):
+                    raise_if_interrupted()
                     run.add(block)
                     if progress is not None:
                         progress(run.samples, profiles.samples)

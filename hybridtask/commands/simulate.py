@@ -36,7 +36,7 @@ from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import McapLogWriter, read_log
 from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.outputs import Output
+from hybridtask.outputs import Output, raise_if_interrupted
 from hybridtask.run.blocks import BLOCK
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.run.reference import (
@@ -416,6 +416,8 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     try:
         for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
                                                      forces=target is not None)):
+            if i % BLOCK == 0:
+                raise_if_interrupted()
             if hybrid is not None:
                 u = hybrid(x, ref, lam_meas, h)
             else:

@@ -29,6 +29,7 @@ from hybridtask.model.environment import (
     EnvironmentTerms,
 )
 from hybridtask.model.system import ContactSystem, build_system
+from hybridtask.outputs import raise_if_interrupted
 from hybridtask.run.checks import (
     CheckResult,
     CheckTracker,
@@ -287,6 +288,7 @@ class _Walk:
         """The checks of the samples added since the last flush."""
         if not self.block:
             return
+        raise_if_interrupted()
         block, self.block = self.block, []
         env_model, tracker = self.system.environment, self.tracker
         refs = [ref for _, ref in block]
