@@ -5,8 +5,9 @@ adding a topic is adding a class here. A topic gives
 
 - ``topic`` and ``schema`` (the schema's name; its message type comes from
   :mod:`hybridtask.log.schemas`);
-- ``doubles(sample)``: the numbers it logs, in a fixed order;
-- ``layout(message, names, sample, stamp_size)``: where each number goes in the message (a
+- ``doubles(block)``: the numbers it logs for a block of samples, one row per sample, in a
+  fixed order;
+- ``layout(message, names, block, stamp_size)``: where each number goes in the message (a
   :class:`~hybridtask.log.wire.Layout`), built once per layout ``key`` (the timestamp's size,
   and for ``/tf`` the frames).
 """
@@ -15,14 +16,15 @@ from __future__ import annotations
 
 from collections.abc import Hashable
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import ClassVar
 
+import numpy as np
 from google.protobuf.descriptor import Descriptor
 
 from hybridtask.log.schemas import FRAME_TRANSFORMS, JOINT_STATES, OwnSchemas
 from hybridtask.log.wire import Layout
 
-__all__ = ["TOPICS", "Names", "Sample", "Topic"]
+__all__ = ["TOPICS", "Block", "Names", "Topic"]
 
 _JOINT_FIELDS = ("position", "velocity", "acceleration", "effort")
 _AXES = ("x", "y", "z")
@@ -43,31 +45,31 @@ class Names:
 
 
 @dataclass(slots=True)
-class Sample:
-    """One sample's numbers (Python floats or numpy scalars), their counts checked.
+class Block:
+    """The numbers of N samples, one row per sample (float64 arrays, their shapes checked).
 
-    ``frames``: ``(child, parent)`` of every transform; ``poses``: their position xyz and
-    quaternion xyzw, 7 numbers a frame, in the same order.
+    ``frames``: ``(child, parent)`` of every transform; ``poses``: (N, 7·frames), their
+    position xyz [m] and quaternion xyzw, 7 numbers a frame, in the same order.
     """
 
-    q: list[Any]
-    qdot: list[Any]
-    qddot: list[Any]
-    u: list[Any]
+    q: np.ndarray
+    qdot: np.ndarray
+    qddot: np.ndarray
+    u: np.ndarray
     frames: tuple[tuple[str, str], ...]
-    poses: list[Any]
-    s: list[Any]
-    sdot: list[Any]
-    sddot: list[Any]
-    wrench6: list[Any]
-    lambda_A: list[Any]
-    lambda_R: list[Any]
-    desired: list[Any]
-    checks: list[Any]
+    poses: np.ndarray
+    s: np.ndarray
+    sdot: np.ndarray
+    sddot: np.ndarray
+    wrench6: np.ndarray
+    lambda_A: np.ndarray
+    lambda_R: np.ndarray
+    desired: np.ndarray
+    checks: np.ndarray
 
 
 class Topic:
-    """A topic: its name, its schema and the message it builds from a sample."""
+    """A topic: its name, its schema and the messages it builds from a block of samples."""
 
     topic: ClassVar[str]
     schema: ClassVar[str]
@@ -76,14 +78,14 @@ class Topic:
         """The protobuf message type of the schema."""
         return own[self.schema]
 
-    def key(self, sample: Sample, stamp_size: int) -> Hashable:
+    def key(self, block: Block, stamp_size: int) -> Hashable:
         """What the layout depends on besides the names: the timestamp's size [bytes]."""
         return stamp_size
 
-    def doubles(self, sample: Sample) -> list[Any]:
+    def doubles(self, block: Block) -> np.ndarray:
         raise NotImplementedError
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         raise NotImplementedError
 
@@ -98,10 +100,10 @@ class JointStatesTopic(Topic):
     def message_type(self, own: OwnSchemas) -> Descriptor:
         return JOINT_STATES
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.q + sample.qdot + sample.qddot + sample.u
+    def doubles(self, block: Block) -> np.ndarray:
+        return np.hstack((block.q, block.qdot, block.qddot, block.u))
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         out = Layout(message).timestamp("timestamp", stamp_size)
         n = len(names.joints)
@@ -123,16 +125,16 @@ class FrameTransformsTopic(Topic):
     def message_type(self, own: OwnSchemas) -> Descriptor:
         return FRAME_TRANSFORMS
 
-    def key(self, sample: Sample, stamp_size: int) -> Hashable:
-        return stamp_size, sample.frames
+    def key(self, block: Block, stamp_size: int) -> Hashable:
+        return stamp_size, block.frames
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.poses
+    def doubles(self, block: Block) -> np.ndarray:
+        return block.poses
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         out = Layout(message)
-        for k, (child, parent) in enumerate(sample.frames):
+        for k, (child, parent) in enumerate(block.frames):
             tf = (out.message("transforms").timestamp("timestamp", stamp_size)
                   .string("parent_frame_id", parent).string("child_frame_id", child))
             first = 1 + 7 * k
@@ -152,10 +154,10 @@ class EnvironmentStateTopic(Topic):
     topic = "/environment/state"
     schema = "hybridtask.EnvironmentState"
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.s + sample.sdot + sample.sddot
+    def doubles(self, block: Block) -> np.ndarray:
+        return np.hstack((block.s, block.sdot, block.sddot))
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         e = len(names.coordinates)
         out = Layout(message).timestamp("timestamp", stamp_size)
@@ -171,10 +173,10 @@ class ContactWrenchTopic(Topic):
     topic = "/contact/wrench"
     schema = "hybridtask.ContactWrench"
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.wrench6
+    def doubles(self, block: Block) -> np.ndarray:
+        return block.wrench6
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         out = Layout(message).timestamp("timestamp", stamp_size).string("frame_id", "world")
         wrench = out.message("wrench")
@@ -193,10 +195,10 @@ class ContactLambdaTopic(Topic):
     topic = "/contact/lambda"
     schema = "hybridtask.ContactLambda"
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.lambda_A + sample.lambda_R
+    def doubles(self, block: Block) -> np.ndarray:
+        return np.hstack((block.lambda_A, block.lambda_R))
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         return (Layout(message).timestamp("timestamp", stamp_size)
                 .doubles("active", names.active, 1)
@@ -210,10 +212,10 @@ class TaskDesiredTopic(Topic):
     topic = "/task/desired"
     schema = "hybridtask.TaskDesired"
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.desired
+    def doubles(self, block: Block) -> np.ndarray:
+        return block.desired
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         return Layout(message).timestamp("timestamp", stamp_size).doubles(
             "values", names.desired, 1)
@@ -225,10 +227,10 @@ class ChecksTopic(Topic):
     topic = "/checks"
     schema = "hybridtask.Checks"
 
-    def doubles(self, sample: Sample) -> list[Any]:
-        return sample.checks
+    def doubles(self, block: Block) -> np.ndarray:
+        return block.checks
 
-    def layout(self, message: Descriptor, names: Names, sample: Sample,
+    def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
         return Layout(message).timestamp("timestamp", stamp_size).doubles(
             "values", names.checks, 1)

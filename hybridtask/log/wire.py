@@ -1,11 +1,13 @@
-"""Protobuf wire format of fixed-layout messages, packed by one ``struct`` call per message.
+"""Protobuf wire format of fixed-layout messages, packed a block of samples at a time.
 
 Every message hybridtask logs has the same layout at every sample: the same fields, the same
 strings (joint and frame names), a double in each numeric field. Only the numbers change, and
 the timestamp, whose varints change length. A :class:`Layout` is the message as pieces —
 constant bytes and slots — laid out once from the message's descriptor (field numbers and
 types are taken from it, never written by hand); :meth:`Layout.packer` turns it into a
-:class:`Packer` that writes one message from the slots' values.
+:class:`Packer` that writes the messages of N samples with a few numpy operations: the
+constant bytes copied to every row, the doubles' little-endian bytes and the timestamp
+scattered into their columns.
 
 Every field is written, zeros included, in the order it is laid out: valid protobuf that any
 parser reads back to the same message (proto3 parsers accept an explicit default value).
@@ -13,14 +15,13 @@ parser reads back to the same message (proto3 parsers accept an explicit default
 
 from __future__ import annotations
 
-import operator
-import struct
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 
-__all__ = ["Layout", "Packer", "timestamp_bytes"]
+__all__ = ["Layout", "Packer", "timestamps"]
 
 _VARINT = 0
 _FIXED64 = 1
@@ -42,9 +43,47 @@ def varint(n: int) -> bytes:
     return bytes(out)
 
 
-def timestamp_bytes(sec: int, nsec: int) -> bytes:
-    """A ``google.protobuf.Timestamp`` message body: seconds (field 1), nanos (field 2)."""
-    return b"\x08" + varint(sec) + b"\x10" + varint(nsec)
+def _varint_sizes(v: np.ndarray) -> np.ndarray:
+    """Bytes of the varint of each non-negative int64 (1 to 9)."""
+    size = np.ones(v.shape, np.int64)
+    for k in range(1, 9):
+        size += v >> (7 * k) > 0
+    return size
+
+
+def _varint_columns(v: np.ndarray, size: int) -> np.ndarray:
+    """The ``size``-byte varints of ``v``, whose varints all take ``size`` bytes: (len(v), size)."""
+    out = np.empty((len(v), size), np.uint8)
+    for k in range(size):
+        out[:, k] = (v >> (7 * k)) & 0x7F | (0x80 if k < size - 1 else 0)
+    return out
+
+
+def timestamps(ns: np.ndarray) -> Iterator[tuple[slice | np.ndarray, np.ndarray]]:
+    """``google.protobuf.Timestamp`` message bodies of times ``ns`` [ns] (int64, ≥ 0): seconds
+    (field 1), nanos (field 2), both varints, both always written.
+
+    Yields ``(rows, stamps)``: the rows of ``ns`` whose stamps have one layout of varints and
+    their bodies, ``(len(rows), size)`` bytes; every row once.
+    """
+    if len(ns) == 0:
+        return
+    sec, nsec = np.divmod(ns, 1_000_000_000)
+    sec_size, nsec_size = _varint_sizes(sec), _varint_sizes(nsec)
+    code = sec_size * 16 + nsec_size
+    rows_of: list[slice | np.ndarray]
+    if code.min() == code.max():
+        rows_of = [slice(None)]
+    else:
+        rows_of = [np.flatnonzero(code == c) for c in np.unique(code)]
+    for rows in rows_of:
+        a, b = int(sec_size[rows][0]), int(nsec_size[rows][0])
+        out = np.empty((len(code[rows]), 2 + a + b), np.uint8)
+        out[:, 0] = 0x08
+        out[:, 1:1 + a] = _varint_columns(sec[rows], a)
+        out[:, 1 + a] = 0x10
+        out[:, 2 + a:] = _varint_columns(nsec[rows], b)
+        yield rows, out
 
 
 @dataclass(frozen=True)
@@ -55,10 +94,6 @@ class _Slot:
     index: int  # where its value is in the values given to :meth:`Packer.pack`
     label: str  # the field path, e.g. ``joints[elbow].velocity``
     is_time: bool = False
-
-    @property
-    def code(self) -> str:
-        return f"{self.size}s" if self.is_time else "d"
 
 
 @dataclass
@@ -123,43 +158,58 @@ class Layout:
 
     def packer(self) -> Packer:
         """The compiled layout."""
-        consts: list[bytes] = [b""]
-        slots: list[_Slot] = []
+        template = bytearray()
+        times: list[int] = []
+        doubles: list[tuple[int, int, str]] = []  # (index, offset, label)
         for piece in self.pieces:
             if isinstance(piece, bytes):
-                consts[-1] += piece
+                template += piece
+                continue
+            if piece.is_time:
+                times.append(len(template))
             else:
-                slots.append(piece)
-                consts.append(b"")
-        fmt = "<" + "".join(f"{len(c)}s{s.code}" for c, s in zip(consts, slots, strict=False))
-        fmt += f"{len(consts[-1])}s"
-        args: list[bytes | float] = []
-        for c in consts[:-1]:
-            args += [c, 0.0]
-        args.append(consts[-1])
-        doubles = sorted((s.index, s.label) for s in slots if not s.is_time)
-        if [i for i, _ in doubles] != list(range(1, len(doubles) + 1)):
+                doubles.append((piece.index, len(template), piece.label))
+            template += bytes(piece.size)
+        doubles.sort()
+        if [i for i, _, _ in doubles] != list(range(1, len(doubles) + 1)):
             raise ValueError(f"{self.descriptor.full_name}: the slots do not take values[1:] "
                              "once each")
-        return Packer(struct.Struct(fmt), args, [s.index for s in slots],
-                      tuple(label for _, label in doubles))
+        stamp_sizes = {p.size for p in self.pieces if isinstance(p, _Slot) and p.is_time}
+        return Packer(bytes(template), times, stamp_sizes.pop() if stamp_sizes else 0,
+                      [offset for _, offset, _ in doubles],
+                      tuple(label for _, _, label in doubles))
 
 
 class Packer:
-    """Writes one message of a fixed layout from ``values``: the timestamp, then the doubles."""
+    """Writes the messages of a fixed layout for a block of samples: their timestamp, then
+    their doubles, one row per sample."""
 
-    __slots__ = ("_args", "_pick", "_struct", "labels")
+    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "labels", "size")
 
-    def __init__(self, st: struct.Struct, args: list[bytes | float], order: list[int],
-                 labels: tuple[str, ...]) -> None:
-        self._struct = st
-        self._args = args
-        self._pick = operator.itemgetter(*order) if len(order) > 1 else (
-            lambda v: (v[order[0]],) if order else ())
-        self.labels = labels  # the field path of values[1:], in order
+    def __init__(self, template: bytes, times: list[int], stamp_size: int,
+                 offsets: list[int], labels: tuple[str, ...]) -> None:
+        self.size = len(template)  # bytes of a message
+        self._template = np.frombuffer(template, np.uint8)
+        self._times = times  # where each timestamp body starts
+        self._stamp_size = stamp_size
+        # the byte columns of the doubles, in the order of their values
+        self._columns = (np.asarray(offsets, np.intp)[:, None] + np.arange(8)).reshape(-1)
+        self.labels = labels  # the field path of each double, in order
 
-    def pack(self, values: Sequence[bytes | float]) -> bytes:
-        """The message with ``values[0]`` as every timestamp and ``values[1:]`` as doubles."""
-        args = self._args
-        args[1::2] = self._pick(values)
-        return self._struct.pack(*args)
+    def pack(self, stamps: np.ndarray, doubles: np.ndarray) -> list[bytes]:
+        """The message of every row: ``stamps`` (N, stamp size) bytes as every timestamp,
+        ``doubles`` (N, len(labels)) as the doubles."""
+        n = len(doubles)
+        out = np.empty((n, self.size), np.uint8)
+        out[:] = self._template
+        if self._columns.size:
+            out[:, self._columns] = np.ascontiguousarray(doubles, "<f8").view(np.uint8)
+        if self._times:
+            if stamps.shape[1] != self._stamp_size:
+                raise ValueError(f"timestamps of {stamps.shape[1]} bytes in a layout of "
+                                 f"{self._stamp_size}")
+            for start in self._times:
+                out[:, start:start + self._stamp_size] = stamps
+        data = out.tobytes()
+        size = self.size
+        return [data[i:i + size] for i in range(0, n * size, size)]

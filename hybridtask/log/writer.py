@@ -1,9 +1,9 @@
 """Streaming, atomic MCAP writer of a task's samples: protobuf messages, the Foxglove SDK.
 
-Each message is packed from its topic's fixed layout (:mod:`hybridtask.log.wire`) and handed
-as bytes to the Foxglove SDK's MCAP writer (``foxglove-sdk``, a Rust core), which chunks,
-compresses (zstd) and checksums the file. The SDK writes no wall-clock time: the same samples
-give the same bytes.
+The messages of a block of samples are packed at once from their topic's fixed layout
+(:mod:`hybridtask.log.wire`) and handed one by one as bytes to the Foxglove SDK's MCAP writer
+(``foxglove-sdk``, a Rust core), which chunks, compresses (zstd) and checksums the file. The
+SDK writes no wall-clock time: the same samples give the same bytes.
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ import contextlib
 import json
 import math
 import os
-import struct
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
@@ -28,8 +27,8 @@ from hybridtask import __version__ as hybridtask_version
 from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.inputs import reason_of
 from hybridtask.log.schemas import OwnSchemas, field_names, file_descriptor_set
-from hybridtask.log.topics import TOPICS, Names, Sample, Topic
-from hybridtask.log.wire import Packer, timestamp_bytes
+from hybridtask.log.topics import TOPICS, Block, Names, Topic
+from hybridtask.log.wire import Packer, timestamps
 from hybridtask.outputs import file_mode, fsync_dir, signals_deferred, temporary_beside
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
@@ -65,20 +64,32 @@ def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
     return out
 
 
-def _floats(x: Any, n: int, what: str) -> list[Any]:
-    """The ``n`` numbers of an array or a list, as a list (numpy arrays with ``tolist``).
+def _numbers(x: Any, what: str) -> np.ndarray:
+    """``x`` as a float64 array; integers and booleans are numbers, anything else is not."""
+    a = x if isinstance(x, np.ndarray) else np.asarray(x)
+    if a.dtype.kind not in "biuf":
+        bad = [v for v in a.reshape(-1).tolist() if not isinstance(v, int | float)]
+        if bad:
+            raise ValueError(f"{what}: {bad[0]!r} is not a number; expected numbers")
+        if a.dtype.kind != "O":
+            raise ValueError(f"{what}: expected numbers, got an array of {a.dtype}")
+    return a.astype(np.float64, copy=False)
 
-    Their being numbers is checked when the sample's messages are packed.
-    """
-    if type(x) is list:
-        v = x
-    elif isinstance(x, np.ndarray):
-        v = (x if x.ndim == 1 else x.reshape(-1)).tolist()
-    else:
-        v = list(x)
-    if len(v) != n:
-        raise ValueError(f"{what}: expected {n} values, got {len(v)}")
+
+def _row(x: Any, n: int, what: str) -> np.ndarray:
+    """The ``n`` numbers of an array or a list, as a (1, n) array."""
+    v = _numbers(x, what).reshape(1, -1)
+    if v.shape[1] != n:
+        raise ValueError(f"{what}: expected {n} values, got {v.shape[1]}")
     return v
+
+
+def _rows(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """An array of a block, of shape ``shape`` (one row per sample)."""
+    a = _numbers(x, what)
+    if a.shape != shape:
+        raise ValueError(f"{what}: expected an array of shape {shape}, got {a.shape}")
+    return a
 
 
 def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list[Any]:
@@ -92,8 +103,8 @@ def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list
 
 
 def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str, str], ...],
-                                                                list[Any]]:
-    """``((child, parent), ...)`` and the 7 pose numbers of every frame."""
+                                                                np.ndarray]:
+    """``((child, parent), ...)`` and the 7 pose numbers of every frame, (1, 7·frames)."""
     keys = []
     poses: list[Any] = []
     for child, (pos, quat, parent) in frames.items():
@@ -101,9 +112,26 @@ def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str
             raise ValueError(f"frames[{child}]: expected a position of 3 values and a "
                              f"quaternion of 4, got {len(pos)} and {len(quat)}")
         keys.append((child, parent))
-        poses.extend(pos)
-        poses.extend(quat)
-    return tuple(keys), poses
+        poses.extend(pos.tolist() if isinstance(pos, np.ndarray) else pos)
+        poses.extend(quat.tolist() if isinstance(quat, np.ndarray) else quat)
+    return tuple(keys), _numbers(poses, "frames").reshape(1, -1)
+
+
+def _frame_pairs(names: Sequence[str] | None,
+                 parents: Sequence[str] | None) -> tuple[tuple[str, str], ...] | None:
+    """``((child, parent), ...)`` of the frames given at construction."""
+    if names is None:
+        if parents is not None:
+            raise ValueError("frame_parents given without frame_names")
+        return None
+    children = _names(names, "frame_names")
+    parents = ("world",) * len(children) if parents is None else tuple(parents)
+    if len(parents) != len(children):
+        raise ValueError(f"frame_parents: expected {len(children)} names, got {len(parents)}")
+    for n in parents:
+        if not isinstance(n, str) or not n:
+            raise ValueError(f"frame_parents: every name must be a non-empty string, got {n!r}")
+    return tuple(zip(children, parents, strict=True))
 
 
 def _first_nonfinite(values: list[float], labels: tuple[str, ...]) -> tuple[str, float] | None:
@@ -214,7 +242,11 @@ class McapLogWriter:
         coordinate_names: names of the environment's coordinates, in the order of ``s``.
         active_names, reaction_names: names of the entries of ``lambda_A`` and ``lambda_R``.
         check_names: names of the checks logged on ``/checks`` every sample.
-        desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's.
+        desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's
+            (:meth:`write_sample` only).
+        frame_names: the child frames of ``/tf`` written by :meth:`write_block`, in the order
+            of its frame arrays (``None``: :meth:`write_block` cannot be used).
+        frame_parents: their parent frames (``None``: ``world`` for every frame).
         attachments: ``(name, media_type, data)`` written at close (task file, URDF).
         library: who wrote the log, the ``library`` key of the ``hybridtask.summary``
             metadata (default :func:`default_library`).
@@ -233,6 +265,8 @@ class McapLogWriter:
         reaction_names: Sequence[str],
         check_names: Sequence[str],
         desired_names: Sequence[str] | None = None,
+        frame_names: Sequence[str] | None = None,
+        frame_parents: Sequence[str] | None = None,
         attachments: Sequence[tuple[str, str, bytes]] = (),
         library: str | None = None,
         chunk_size: int = 1024 * 1024,
@@ -245,6 +279,7 @@ class McapLogWriter:
         self._reaction = _names(reaction_names, "reaction_names")
         self._checks = _names(check_names, "check_names")
         self._desired = None if desired_names is None else _names(desired_names, "desired_names")
+        self._frames = _frame_pairs(frame_names, frame_parents)
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
         self._library = default_library() if library is None else library
         self._last_ns = -1
@@ -312,16 +347,16 @@ class McapLogWriter:
             self._messages.append(message)
         self._names = names
 
-    def _packer(self, i: int, topic: Topic, sample: Sample, stamp_size: int) -> Packer:
-        """The topic's packer for this sample's layout (the last one's, most often)."""
-        key = topic.key(sample, stamp_size)
+    def _packer(self, i: int, topic: Topic, block: Block, stamp_size: int) -> Packer:
+        """The topic's packer for this block's layout (the last one's, most often)."""
+        key = topic.key(block, stamp_size)
         last_key, last = self._last[i]
         if last is not None and key == last_key:
             return last
         packer = self._packers[i].get(key)
         if packer is None:
             assert self._names is not None
-            packer = topic.layout(self._messages[i], self._names, sample, stamp_size).packer()
+            packer = topic.layout(self._messages[i], self._names, block, stamp_size).packer()
             self._packers[i][key] = packer
         self._last[i] = (key, packer)
         return packer
@@ -351,65 +386,160 @@ class McapLogWriter:
         log_time = publish_time = round(t·1e9) ns. Arrays may be numpy arrays or sequences;
         ``frames`` maps a child frame to ``(position xyz, quaternion xyzw, parent frame)``.
         A NaN or inf anywhere raises :class:`NumericalError` naming the topic and field,
-        and nothing of the sample is written.
+        and nothing of the sample is written. The same as :meth:`write_block` of one sample.
         """
-        if self._state != "open":
-            raise RuntimeError(f"{self.path}: the log writer is {self._state}")
-        if not math.isfinite(t):
-            raise NumericalError("MCAP log", f"non-finite sample time t={t}")
-        ns = round(t * _NS)
-        if ns < 0 or ns < self._last_ns:
-            raise ValueError(
-                f"sample time t={t} s is negative or before the previous sample "
-                f"({self._last_ns / _NS} s)"
-            )
+        self._check_open()
         n, e = len(self._joints), len(self._coords)
         tf_keys, poses = _frames(frames)
         if not self._channels:
             self._desired = _names(list(desired), "desired")
             self._register_all()
-        sample = Sample(
-            q=_floats(q, n, "q"), qdot=_floats(qdot, n, "qdot"),
-            qddot=_floats(qddot, n, "qddot"), u=_floats(u, n, "u"),
-            frames=tf_keys, poses=poses,
-            s=_floats(s, e, "s"), sdot=_floats(sdot, e, "sdot"), sddot=_floats(sddot, e, "sddot"),
-            wrench6=_floats(wrench6, 6, "wrench6"),
-            lambda_A=_floats(lambda_A, len(self._active), "lambda_A"),
-            lambda_R=_floats(lambda_R, len(self._reaction), "lambda_R"),
-            desired=_named(self._desired or (), desired, "desired"),
-            checks=_named(self._checks, checks, "checks"),
+        block = Block(
+            q=_row(q, n, "q"), qdot=_row(qdot, n, "qdot"), qddot=_row(qddot, n, "qddot"),
+            u=_row(u, n, "u"), frames=tf_keys, poses=poses,
+            s=_row(s, e, "s"), sdot=_row(sdot, e, "sdot"), sddot=_row(sddot, e, "sddot"),
+            wrench6=_row(wrench6, 6, "wrench6"),
+            lambda_A=_row(lambda_A, len(self._active), "lambda_A"),
+            lambda_R=_row(lambda_R, len(self._reaction), "lambda_R"),
+            desired=_row(_named(self._desired or (), desired, "desired"),
+                         len(self._desired or ()), "desired"),
+            checks=_row(_named(self._checks, checks, "checks"), len(self._checks), "checks"),
         )
-        stamp = timestamp_bytes(*divmod(ns, _NS))
-        size = len(stamp)
-        # Pack everything first: a NaN anywhere leaves the sample unwritten.
-        encoded = []
-        for i, (topic, log) in enumerate(self._channels):
-            doubles = topic.doubles(sample)
-            packer = self._packer(i, topic, sample, size)
-            try:
-                total = sum(doubles)
-                if total - total != 0.0:  # an inf or a NaN, or finite values that overflow
-                    hit = _first_nonfinite(doubles, packer.labels)
-                    if hit is not None:
-                        raise NumericalError(
-                            f"MCAP log topic {topic.topic}",
-                            f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
-                            "(the sample was not written)",
-                        )
-                encoded.append((log, packer.pack([stamp, *doubles])))
-            except (TypeError, struct.error):
-                raise ValueError(f"MCAP log topic {topic.topic}: " + ", ".join(
-                    f"{label} is {v!r}" for label, v in zip(packer.labels, doubles, strict=True)
-                    if not isinstance(v, int | float)) + "; expected numbers") from None
+        self._write([t], block)
+
+    def write_block(
+        self,
+        t: Any,
+        *,
+        q: Any,
+        qdot: Any,
+        qddot: Any,
+        u: Any,
+        frame_positions: Any,
+        frame_quaternions: Any,
+        s: Any,
+        sdot: Any,
+        sddot: Any,
+        wrench6: Any,
+        lambda_A: Any,
+        lambda_R: Any,
+        desired: Any,
+        checks: Any,
+    ) -> None:
+        """Write N samples at simulated times ``t`` (N,) [s]: one message on every topic each.
+
+        One row per sample: ``q``, ``qdot``, ``qddot``, ``u`` (N, joints); ``frame_positions``
+        (N, frames, 3) [m] and ``frame_quaternions`` (N, frames, 4) xyzw of the frames given
+        at construction; ``s``, ``sdot``, ``sddot`` (N, coordinates); ``wrench6`` (N, 6);
+        ``lambda_A``, ``lambda_R`` (N, active), (N, reaction); ``desired``, ``checks``
+        (N, names) in the order of ``desired_names``, ``check_names``. The bytes are those
+        of :meth:`write_sample` called for each sample in turn; so is an error: the samples
+        before it are written, and neither the sample it names nor any after it.
+        """
+        self._check_open()
+        if not self._channels or self._frames is None:
+            raise ValueError("write_block needs the desired_names and the frame_names at "
+                             "construction")
+        times = _numbers(t, "t")
+        if times.ndim != 1:
+            raise ValueError(f"t: expected an array of shape (N,), got {times.shape}")
+        m = len(times)
+        n, e, k = len(self._joints), len(self._coords), len(self._frames)
+        positions = _rows(frame_positions, (m, k, 3), "frame_positions")
+        quaternions = _rows(frame_quaternions, (m, k, 4), "frame_quaternions")
+        block = Block(
+            q=_rows(q, (m, n), "q"), qdot=_rows(qdot, (m, n), "qdot"),
+            qddot=_rows(qddot, (m, n), "qddot"), u=_rows(u, (m, n), "u"),
+            frames=self._frames,
+            poses=np.concatenate((positions, quaternions), axis=2).reshape(m, 7 * k),
+            s=_rows(s, (m, e), "s"), sdot=_rows(sdot, (m, e), "sdot"),
+            sddot=_rows(sddot, (m, e), "sddot"), wrench6=_rows(wrench6, (m, 6), "wrench6"),
+            lambda_A=_rows(lambda_A, (m, len(self._active)), "lambda_A"),
+            lambda_R=_rows(lambda_R, (m, len(self._reaction)), "lambda_R"),
+            desired=_rows(desired, (m, len(self._desired or ())), "desired"),
+            checks=_rows(checks, (m, len(self._checks)), "checks"),
+        )
+        self._write(times.tolist(), block)
+
+    def _check_open(self) -> None:
+        if self._state != "open":
+            raise RuntimeError(f"{self.path}: the log writer is {self._state}")
+
+    def _times(self, t: list[Any]) -> tuple[list[int], Exception | None]:
+        """The log times [ns] of the samples up to the first whose time is refused, and the
+        error refusing it (``None`` if none is)."""
+        out: list[int] = []
+        last = self._last_ns
+        for x in t:
+            if not math.isfinite(x):
+                return out, NumericalError("MCAP log", f"non-finite sample time t={x}")
+            ns = round(x * _NS)
+            if ns < 0 or ns < last:
+                return out, ValueError(
+                    f"sample time t={x} s is negative or before the previous sample "
+                    f"({last / _NS} s)"
+                )
+            if ns >= 1 << 63:
+                return out, ValueError(f"sample time t={x} s is too late for an MCAP log")
+            out.append(ns)
+            last = ns
+        return out, None
+
+    def _write(self, t: list[Any], block: Block) -> None:
+        """Pack and log the samples of ``block`` at times ``t`` [s], up to the first one
+        refused (its time, or a NaN or inf in it), then raise that sample's error."""
+        ns, error = self._times(t)
+        count = len(ns)
+        doubles = [topic.doubles(block)[:count] for topic, _ in self._channels]
+        bad = []  # (first sample with a NaN or an inf, topic)
+        for i, d in enumerate(doubles):
+            finite = np.isfinite(d)
+            if not finite.all():
+                bad.append((int(np.argmin(finite.all(axis=1))), i))
+        if bad:
+            count, i = min(bad)
+            topic = self._channels[i][0]
+            assert self._names is not None
+            labels = topic.layout(self._messages[i], self._names, block, 0).packer().labels
+            hit = _first_nonfinite(doubles[i][count].tolist(), labels)
+            assert hit is not None
+            ns = ns[:count]
+            error = NumericalError(
+                f"MCAP log topic {topic.topic}",
+                f"non-finite value {hit[1]} in field '{hit[0]}' at t={t[count]} s "
+                "(the sample was not written)",
+            )
+        if count:
+            self._log(np.array(ns, np.int64), block, doubles)
+        if error is not None:
+            raise error
+
+    def _log(self, ns: np.ndarray, block: Block, doubles: list[np.ndarray]) -> None:
+        """Pack the messages of the first ``len(ns)`` samples, then log them in order."""
+        count = len(ns)
+        messages: list[list[bytes]] = []
+        for i, (topic, _) in enumerate(self._channels):
+            groups = [(rows, self._packer(i, topic, block, stamps.shape[1]).pack(
+                stamps, doubles[i][:count][rows])) for rows, stamps in timestamps(ns)]
+            if len(groups) == 1:
+                messages.append(groups[0][1])
+                continue
+            merged: list[bytes] = [b""] * count
+            for rows, packed in groups:
+                for r, data in zip(rows.tolist(), packed, strict=True):  # type: ignore[union-attr]
+                    merged[r] = data
+            messages.append(merged)
+        logs = [log for _, log in self._channels]
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
-                for log, data in encoded:  # an interrupt there would break its writer
-                    log(data, ns)
+                for time, row in zip(ns.tolist(), zip(*messages, strict=True), strict=True):
+                    for log, data in zip(logs, row, strict=True):  # an interrupt there would
+                        log(data, time)  # break its writer
         except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
             self._write_failed(err)
         if self._sink.error is not None:
             self._write_failed(self._sink.error)
-        self._last_ns = ns
+        self._last_ns = int(ns[-1])
 
     def _write_failed(self, err: BaseException) -> None:
         """Abort and raise the write error as an input error (exit 2) naming the file."""
