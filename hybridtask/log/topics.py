@@ -101,7 +101,7 @@ class JointStatesTopic(Topic):
         return JOINT_STATES
 
     def doubles(self, block: Block) -> np.ndarray:
-        return np.hstack((block.q, block.qdot, block.qddot, block.u))
+        return np.concatenate((block.q, block.qdot, block.qddot, block.u), axis=1)
 
     def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
@@ -155,7 +155,7 @@ class EnvironmentStateTopic(Topic):
     schema = "hybridtask.EnvironmentState"
 
     def doubles(self, block: Block) -> np.ndarray:
-        return np.hstack((block.s, block.sdot, block.sddot))
+        return np.concatenate((block.s, block.sdot, block.sddot), axis=1)
 
     def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:
@@ -196,7 +196,7 @@ class ContactLambdaTopic(Topic):
     schema = "hybridtask.ContactLambda"
 
     def doubles(self, block: Block) -> np.ndarray:
-        return np.hstack((block.lambda_A, block.lambda_R))
+        return np.concatenate((block.lambda_A, block.lambda_R), axis=1)
 
     def layout(self, message: Descriptor, names: Names, block: Block,
                stamp_size: int) -> Layout:

@@ -4,10 +4,10 @@ Every message hybridtask logs has the same layout at every sample: the same fiel
 strings (joint and frame names), a double in each numeric field. Only the numbers change, and
 the timestamp, whose varints change length. A :class:`Layout` is the message as pieces —
 constant bytes and slots — laid out once from the message's descriptor (field numbers and
-types are taken from it, never written by hand); :meth:`Layout.packer` turns it into a
-:class:`Packer` that writes the messages of N samples with a few numpy operations: the
-constant bytes copied to every row, the doubles' little-endian bytes and the timestamp
-scattered into their columns.
+types are taken from it, never written by hand); a :class:`Packer` compiles layouts (one
+per topic) and writes their messages for N samples with a few numpy operations: the constant
+bytes copied to every row, the doubles' little-endian bytes and the timestamp scattered into
+their columns.
 
 Every field is written, zeros included, in the order it is laid out: valid protobuf that any
 parser reads back to the same message (proto3 parsers accept an explicit default value).
@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 
 import numpy as np
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
@@ -43,47 +44,41 @@ def varint(n: int) -> bytes:
     return bytes(out)
 
 
-def _varint_sizes(v: np.ndarray) -> np.ndarray:
-    """Bytes of the varint of each non-negative int64 (1 to 9)."""
-    size = np.ones(v.shape, np.int64)
-    for k in range(1, 9):
-        size += v >> (7 * k) > 0
-    return size
+_VARINT_LIMITS = np.array([1 << (7 * k) for k in range(1, 9)], np.int64)
 
 
-def _varint_columns(v: np.ndarray, size: int) -> np.ndarray:
-    """The ``size``-byte varints of ``v``, whose varints all take ``size`` bytes: (len(v), size)."""
-    out = np.empty((len(v), size), np.uint8)
-    for k in range(size):
-        out[:, k] = (v >> (7 * k)) & 0x7F | (0x80 if k < size - 1 else 0)
-    return out
+@cache
+def _stamp_pattern(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per byte of a timestamp body of an ``a``-byte seconds and a ``b``-byte nanos varint:
+    whether its value is the seconds, its shift, the mask kept and the bits added (tags,
+    continuation bits)."""
+    seconds = [True] * (1 + a) + [False] * (1 + b)
+    shift = [0, *range(0, 7 * a, 7), 0, *range(0, 7 * b, 7)]
+    keep = [0, *[0x7F] * a, 0, *[0x7F] * b]
+    add = [0x08, *[0x80] * (a - 1), 0, 0x10, *[0x80] * (b - 1), 0]
+    return np.array(seconds), np.array(shift), np.array(keep), np.array(add)
 
 
 def timestamps(ns: np.ndarray) -> Iterator[tuple[slice | np.ndarray, np.ndarray]]:
     """``google.protobuf.Timestamp`` message bodies of times ``ns`` [ns] (int64, ≥ 0): seconds
     (field 1), nanos (field 2), both varints, both always written.
 
-    Yields ``(rows, stamps)``: the rows of ``ns`` whose stamps have one layout of varints and
-    their bodies, ``(len(rows), size)`` bytes; every row once.
+    Yields ``(rows, stamps)``: the rows of ``ns`` whose varints have the same sizes, and their
+    bodies, ``(rows, size)`` bytes; every row once.
     """
-    if len(ns) == 0:
-        return
-    sec, nsec = np.divmod(ns, 1_000_000_000)
-    sec_size, nsec_size = _varint_sizes(sec), _varint_sizes(nsec)
-    code = sec_size * 16 + nsec_size
+    sec, nsec = np.divmod(ns[:, None], 1_000_000_000)
+    # 16 × (bytes of the seconds' varint) + bytes of the nanos' varint
+    code = (np.searchsorted(_VARINT_LIMITS, np.hstack((sec, nsec)), side="right")
+            @ np.array([16, 1]) + 17)
     rows_of: list[slice | np.ndarray]
-    if code.min() == code.max():
-        rows_of = [slice(None)]
+    if len(code) < 2 or code.min() == code.max():
+        rows_of = [slice(None)] if len(code) else []
     else:
         rows_of = [np.flatnonzero(code == c) for c in np.unique(code)]
     for rows in rows_of:
-        a, b = int(sec_size[rows][0]), int(nsec_size[rows][0])
-        out = np.empty((len(code[rows]), 2 + a + b), np.uint8)
-        out[:, 0] = 0x08
-        out[:, 1:1 + a] = _varint_columns(sec[rows], a)
-        out[:, 1 + a] = 0x10
-        out[:, 2 + a:] = _varint_columns(nsec[rows], b)
-        yield rows, out
+        seconds, shift, keep, add = _stamp_pattern(*divmod(int(code[rows][0]), 16))
+        values = np.where(seconds, sec[rows], nsec[rows])
+        yield rows, ((values >> shift) & keep | add).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -156,60 +151,61 @@ class Layout:
             sub.double(n, first + i, f"{name}.{n}")
         return self.add(name, sub)
 
-    def packer(self) -> Packer:
-        """The compiled layout."""
-        template = bytearray()
-        times: list[int] = []
-        doubles: list[tuple[int, int, str]] = []  # (index, offset, label)
-        for piece in self.pieces:
-            if isinstance(piece, bytes):
-                template += piece
-                continue
-            if piece.is_time:
-                times.append(len(template))
-            else:
-                doubles.append((piece.index, len(template), piece.label))
-            template += bytes(piece.size)
-        doubles.sort()
-        if [i for i, _, _ in doubles] != list(range(1, len(doubles) + 1)):
-            raise ValueError(f"{self.descriptor.full_name}: the slots do not take values[1:] "
-                             "once each")
-        stamp_sizes = {p.size for p in self.pieces if isinstance(p, _Slot) and p.is_time}
-        return Packer(bytes(template), times, stamp_sizes.pop() if stamp_sizes else 0,
-                      [offset for _, offset, _ in doubles],
-                      tuple(label for _, _, label in doubles))
-
 
 class Packer:
-    """Writes the messages of a fixed layout for a block of samples: their timestamp, then
-    their doubles, one row per sample."""
+    """Writes the messages of fixed layouts (one message of each) for a block of samples: their
+    timestamp, then their doubles, one row per sample."""
 
-    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "labels", "size")
+    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "bounds", "labels", "size")
 
-    def __init__(self, template: bytes, times: list[int], stamp_size: int,
-                 offsets: list[int], labels: tuple[str, ...]) -> None:
-        self.size = len(template)  # bytes of a message
-        self._template = np.frombuffer(template, np.uint8)
-        self._times = times  # where each timestamp body starts
-        self._stamp_size = stamp_size
-        # the byte columns of the doubles, in the order of their values
-        self._columns = (np.asarray(offsets, np.intp)[:, None] + np.arange(8)).reshape(-1)
-        self.labels = labels  # the field path of each double, in order
+    def __init__(self, layouts: Sequence[Layout]) -> None:
+        """The layouts compiled, their messages one after the other; the doubles of each take
+        ``values[1:]`` once each, those of all are given in the order of the layouts."""
+        template = bytearray()
+        self._times: list[int] = []  # where each timestamp body starts
+        self.bounds: list[tuple[int, int]] = []  # each message's bytes in a row
+        doubles: list[tuple[int, int, str]] = []  # (index, offset, label)
+        stamp_sizes = set()
+        for layout in layouts:
+            start, first, found = len(template), len(doubles), []
+            for piece in layout.pieces:
+                if isinstance(piece, _Slot):
+                    if piece.is_time:
+                        self._times.append(len(template))
+                        stamp_sizes.add(piece.size)
+                    else:
+                        found.append(piece.index)
+                        doubles.append((first + piece.index, len(template), piece.label))
+                    template += bytes(piece.size)
+                else:
+                    template += piece
+            if sorted(found) != list(range(1, len(found) + 1)):
+                raise ValueError(f"{layout.descriptor.full_name}: the slots do not take "
+                                 "values[1:] once each")
+            self.bounds.append((start, len(template)))
+        if len(stamp_sizes) > 1:
+            raise ValueError(f"timestamps of different sizes {sorted(stamp_sizes)}")
+        self._stamp_size = stamp_sizes.pop() if stamp_sizes else 0
+        doubles.sort()
+        self.size = len(template)  # bytes of a row
+        self._template = np.frombuffer(bytes(template), np.uint8)
+        # the byte columns of the doubles, in the order of their values, then of the stamps
+        offsets = np.array([offset for _, offset, _ in doubles], np.intp)
+        self._columns = np.concatenate([
+            (offsets[:, None] + np.arange(8)).reshape(-1),
+            *(np.arange(start, start + self._stamp_size) for start in self._times)])
+        self.labels = tuple(label for _, _, label in doubles)  # each double's field path
 
-    def pack(self, stamps: np.ndarray, doubles: np.ndarray) -> list[bytes]:
-        """The message of every row: ``stamps`` (N, stamp size) bytes as every timestamp,
+    def pack(self, stamps: np.ndarray, doubles: np.ndarray) -> bytes:
+        """The messages of every row, row after row (each message at :attr:`bounds` in its
+        row of :attr:`size` bytes): ``stamps`` (N, stamp size) bytes as every timestamp,
         ``doubles`` (N, len(labels)) as the doubles."""
-        n = len(doubles)
-        out = np.empty((n, self.size), np.uint8)
+        if self._times and stamps.shape[1] != self._stamp_size:
+            raise ValueError(f"timestamps of {stamps.shape[1]} bytes in a layout of "
+                             f"{self._stamp_size}")
+        out = np.empty((len(doubles), self.size), np.uint8)
         out[:] = self._template
-        if self._columns.size:
-            out[:, self._columns] = np.ascontiguousarray(doubles, "<f8").view(np.uint8)
-        if self._times:
-            if stamps.shape[1] != self._stamp_size:
-                raise ValueError(f"timestamps of {stamps.shape[1]} bytes in a layout of "
-                                 f"{self._stamp_size}")
-            for start in self._times:
-                out[:, start:start + self._stamp_size] = stamps
-        data = out.tobytes()
-        size = self.size
-        return [data[i:i + size] for i in range(0, n * size, size)]
+        out[:, self._columns] = np.concatenate(
+            [np.ascontiguousarray(doubles, "<f8").view(np.uint8), *[stamps] * len(self._times)],
+            axis=1)
+        return out.tobytes()

@@ -76,11 +76,16 @@ def _numbers(x: Any, what: str) -> np.ndarray:
     return a.astype(np.float64, copy=False)
 
 
-def _row(x: Any, n: int, what: str) -> np.ndarray:
-    """The ``n`` numbers of an array or a list, as a (1, n) array."""
-    v = _numbers(x, what).reshape(1, -1)
-    if v.shape[1] != n:
-        raise ValueError(f"{what}: expected {n} values, got {v.shape[1]}")
+def _floats(x: Any, n: int, what: str) -> list[Any]:
+    """The ``n`` numbers of an array or a list, as a list (numpy arrays with ``tolist``)."""
+    if type(x) is list:
+        v = x
+    elif isinstance(x, np.ndarray):
+        v = (x if x.ndim == 1 else x.reshape(-1)).tolist()
+    else:
+        v = list(x)
+    if len(v) != n:
+        raise ValueError(f"{what}: expected {n} values, got {len(v)}")
     return v
 
 
@@ -103,8 +108,8 @@ def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list
 
 
 def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str, str], ...],
-                                                                np.ndarray]:
-    """``((child, parent), ...)`` and the 7 pose numbers of every frame, (1, 7·frames)."""
+                                                                list[Any]]:
+    """``((child, parent), ...)`` and the 7 pose numbers of every frame."""
     keys = []
     poses: list[Any] = []
     for child, (pos, quat, parent) in frames.items():
@@ -114,7 +119,7 @@ def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str
         keys.append((child, parent))
         poses.extend(pos.tolist() if isinstance(pos, np.ndarray) else pos)
         poses.extend(quat.tolist() if isinstance(quat, np.ndarray) else quat)
-    return tuple(keys), _numbers(poses, "frames").reshape(1, -1)
+    return tuple(keys), poses
 
 
 def _frame_pairs(names: Sequence[str] | None,
@@ -132,13 +137,6 @@ def _frame_pairs(names: Sequence[str] | None,
         if not isinstance(n, str) or not n:
             raise ValueError(f"frame_parents: every name must be a non-empty string, got {n!r}")
     return tuple(zip(children, parents, strict=True))
-
-
-def _first_nonfinite(values: list[float], labels: tuple[str, ...]) -> tuple[str, float] | None:
-    for label, v in zip(labels, values, strict=True):
-        if not math.isfinite(v):
-            return label, v
-    return None
 
 
 def _json_ready(obj: Any) -> Any:
@@ -312,8 +310,8 @@ class McapLogWriter:
                 raise
         try:
             self._channels: list[tuple[Topic, Callable[..., None]]] = []
-            self._packers: list[dict[Any, Packer]] = [{} for _ in TOPICS]
-            self._last: list[tuple[Any, Packer | None]] = [(None, None) for _ in TOPICS]
+            self._packers: dict[Any, Packer] = {}
+            self._last: tuple[Any, Packer | None] = (None, None)
             self._names: Names | None = None
             if self._desired is not None:
                 self._register_all()
@@ -347,18 +345,23 @@ class McapLogWriter:
             self._messages.append(message)
         self._names = names
 
-    def _packer(self, i: int, topic: Topic, block: Block, stamp_size: int) -> Packer:
-        """The topic's packer for this block's layout (the last one's, most often)."""
-        key = topic.key(block, stamp_size)
-        last_key, last = self._last[i]
+    def _layouts(self, block: Block, stamp_size: int) -> Packer:
+        """The messages of all topics for this block's layout, compiled."""
+        assert self._names is not None
+        return Packer([topic.layout(message, self._names, block, stamp_size)
+                       for (topic, _), message in zip(self._channels, self._messages,
+                                                      strict=True)])
+
+    def _packer(self, block: Block, stamp_size: int) -> Packer:
+        """The packer of this block's layout (the last one's, most often)."""
+        key = tuple(topic.key(block, stamp_size) for topic, _ in self._channels)
+        last_key, last = self._last
         if last is not None and key == last_key:
             return last
-        packer = self._packers[i].get(key)
+        packer = self._packers.get(key)
         if packer is None:
-            assert self._names is not None
-            packer = topic.layout(self._messages[i], self._names, block, stamp_size).packer()
-            self._packers[i][key] = packer
-        self._last[i] = (key, packer)
+            packer = self._packers[key] = self._layouts(block, stamp_size)
+        self._last = (key, packer)
         return packer
 
     # -- samples ---------------------------------------------------------------------------
@@ -394,18 +397,27 @@ class McapLogWriter:
         if not self._channels:
             self._desired = _names(list(desired), "desired")
             self._register_all()
-        block = Block(
-            q=_row(q, n, "q"), qdot=_row(qdot, n, "qdot"), qddot=_row(qddot, n, "qddot"),
-            u=_row(u, n, "u"), frames=tf_keys, poses=poses,
-            s=_row(s, e, "s"), sdot=_row(sdot, e, "sdot"), sddot=_row(sddot, e, "sddot"),
-            wrench6=_row(wrench6, 6, "wrench6"),
-            lambda_A=_row(lambda_A, len(self._active), "lambda_A"),
-            lambda_R=_row(lambda_R, len(self._reaction), "lambda_R"),
-            desired=_row(_named(self._desired or (), desired, "desired"),
-                         len(self._desired or ()), "desired"),
-            checks=_row(_named(self._checks, checks, "checks"), len(self._checks), "checks"),
-        )
-        self._write([t], block)
+        parts = {
+            "q": _floats(q, n, "q"), "qdot": _floats(qdot, n, "qdot"),
+            "qddot": _floats(qddot, n, "qddot"), "u": _floats(u, n, "u"), "poses": poses,
+            "s": _floats(s, e, "s"), "sdot": _floats(sdot, e, "sdot"),
+            "sddot": _floats(sddot, e, "sddot"), "wrench6": _floats(wrench6, 6, "wrench6"),
+            "lambda_A": _floats(lambda_A, len(self._active), "lambda_A"),
+            "lambda_R": _floats(lambda_R, len(self._reaction), "lambda_R"),
+            "desired": _named(self._desired or (), desired, "desired"),
+            "checks": _named(self._checks, checks, "checks"),
+        }
+        try:
+            row = _numbers([v for part in parts.values() for v in part], "")[None, :]
+        except ValueError:
+            for what, part in parts.items():
+                _numbers(part, "frames" if what == "poses" else what)
+            raise
+        views, first = {}, 0
+        for what, part in parts.items():
+            views[what] = row[:, first:first + len(part)]
+            first += len(part)
+        self._write([t], Block(frames=tf_keys, **views))
 
     def write_block(
         self,
@@ -490,51 +502,46 @@ class McapLogWriter:
         refused (its time, or a NaN or inf in it), then raise that sample's error."""
         ns, error = self._times(t)
         count = len(ns)
-        doubles = [topic.doubles(block)[:count] for topic, _ in self._channels]
-        bad = []  # (first sample with a NaN or an inf, topic)
-        for i, d in enumerate(doubles):
-            finite = np.isfinite(d)
-            if not finite.all():
-                bad.append((int(np.argmin(finite.all(axis=1))), i))
-        if bad:
-            count, i = min(bad)
-            topic = self._channels[i][0]
-            assert self._names is not None
-            labels = topic.layout(self._messages[i], self._names, block, 0).packer().labels
-            hit = _first_nonfinite(doubles[i][count].tolist(), labels)
-            assert hit is not None
+        doubles = np.hstack([topic.doubles(block)[:count] for topic, _ in self._channels])
+        finite = np.isfinite(doubles)
+        if not finite.all():  # the first sample with a NaN or an inf, its first field
+            count = int(np.argmin(finite.all(axis=1)))
+            column = int(np.argmin(finite[count]))
+            label = self._layouts(block, 0).labels[column]
+            widths = np.cumsum([topic.doubles(block).shape[1] for topic, _ in self._channels])
+            topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
             ns = ns[:count]
             error = NumericalError(
                 f"MCAP log topic {topic.topic}",
-                f"non-finite value {hit[1]} in field '{hit[0]}' at t={t[count]} s "
-                "(the sample was not written)",
+                f"non-finite value {float(doubles[count, column])} in field '{label}' at "
+                f"t={t[count]} s (the sample was not written)",
             )
         if count:
-            self._log(np.array(ns, np.int64), block, doubles)
+            self._log(np.array(ns, np.int64), block, doubles[:count])
         if error is not None:
             raise error
 
-    def _log(self, ns: np.ndarray, block: Block, doubles: list[np.ndarray]) -> None:
-        """Pack the messages of the first ``len(ns)`` samples, then log them in order."""
+    def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
+        """Pack the messages of the samples at times ``ns`` [ns] (their ``doubles`` one row
+        each), then log them in order."""
         count = len(ns)
-        messages: list[list[bytes]] = []
-        for i, (topic, _) in enumerate(self._channels):
-            groups = [(rows, self._packer(i, topic, block, stamps.shape[1]).pack(
-                stamps, doubles[i][:count][rows])) for rows, stamps in timestamps(ns)]
+        groups = [(rows, self._packer(block, stamps.shape[1]), stamps)
+                  for rows, stamps in timestamps(ns)]
+        rows_of: list[tuple[bytes, int, list[tuple[int, int]]]] = [(b"", 0, [])] * count
+        for rows, packer, stamps in groups:
+            data = packer.pack(stamps, doubles[rows])
+            size, bounds = packer.size, packer.bounds
             if len(groups) == 1:
-                messages.append(groups[0][1])
-                continue
-            merged: list[bytes] = [b""] * count
-            for rows, packed in groups:
-                for r, data in zip(rows.tolist(), packed, strict=True):  # type: ignore[union-attr]
-                    merged[r] = data
-            messages.append(merged)
+                rows_of = [(data, r * size, bounds) for r in range(count)]
+            else:
+                for k, r in enumerate(np.arange(count)[rows].tolist()):
+                    rows_of[r] = (data, k * size, bounds)
         logs = [log for _, log in self._channels]
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
-                for time, row in zip(ns.tolist(), zip(*messages, strict=True), strict=True):
-                    for log, data in zip(logs, row, strict=True):  # an interrupt there would
-                        log(data, time)  # break its writer
+                for time, (data, base, bounds) in zip(ns.tolist(), rows_of, strict=True):
+                    for log, (a, b) in zip(logs, bounds, strict=True):  # an interrupt there
+                        log(data[base + a:base + b], time)  # would break its writer
         except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
             self._write_failed(err)
         if self._sink.error is not None:
