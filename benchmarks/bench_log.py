@@ -1,7 +1,8 @@
 """Benchmark of the MCAP log's own cost: encoding + writing the 7 topics of one sample.
 
 A script that prints figures (no asserts). One realistic sample (6 joints, 10 /tf frames,
-2 coordinates, 5 multipliers, 9 desired values, 15 checks), written ``--samples`` times by:
+2 coordinates, 5 multipliers, 9 desired values, 20 checks: the crank), written ``--samples``
+times by:
 
 - ``json + mcap``: compact JSON (the stdlib encoder) and the ``mcap`` package's Writer;
 - ``orjson + mcap``: orjson and the ``mcap`` Writer;
@@ -10,7 +11,9 @@ A script that prints figures (no asserts). One realistic sample (6 joints, 10 /t
 - ``sdk objects``: the Foxglove SDK's own message objects (``foxglove.messages``), encoded
   natively and logged on SDK channels (the other 5 topics as JSON bytes);
 - ``McapLogWriter``: hybridtask's writer (fixed-layout protobuf packing + the Foxglove SDK),
-  input conversion and NaN checks included.
+  input conversion and NaN checks included, one ``write_sample`` call a sample;
+- ``write_block N``: the same writer given the samples N at a time as arrays (one row per
+  sample, as the block compiler gives them), ``write_block`` calls.
 
 Each figure is the best of ``--repeats`` runs, in µs per sample, finishing the file included.
 
@@ -47,7 +50,7 @@ COORDS = ["s_K", "s_D"]
 ACTIVE = ["f_t"]
 REACTION = ["f_b", "f_c", "m_y0", "m_z0"]
 DESIRED = ["s_K", "s_K_dot", "s_D", "s_D_dot", "f_t", "f_b", "f_c", "m_y0", "m_z0"]
-CHECKS = [f"check_{i}" for i in range(14)] + ["constraint.pushing"]
+CHECKS = [f"check_{i}" for i in range(19)] + ["constraint.pushing"]
 TOPICS = ["/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
           "/task/desired", "/checks"]
 NS = 1_000_000_000
@@ -194,6 +197,29 @@ def run_writer(path: Path, samples: list[dict[str, Any]], n: int) -> None:
         w.close({})
 
 
+def blocks(samples: list[dict[str, Any]], n: int) -> dict[str, np.ndarray]:
+    """The ``write_block`` arrays of samples 0..n-1 (``samples`` repeated), one row each."""
+    rows = [samples[i % len(samples)] for i in range(n)]
+    out = {k: np.array([x[k] for x in rows]) for k in (
+        "q", "qdot", "qddot", "u", "s", "sdot", "sddot", "wrench6", "lambda_A", "lambda_R")}
+    out["frame_positions"] = np.array([[x["frames"][f][0] for f in FRAMES] for x in rows])
+    out["frame_quaternions"] = np.array([[x["frames"][f][1] for f in FRAMES] for x in rows])
+    out["desired"] = np.array([[x["desired"][d] for d in DESIRED] for x in rows])
+    out["checks"] = np.array([[x["checks"][c] for c in CHECKS] for x in rows])
+    return out
+
+
+def run_blocks(path: Path, arrays: dict[str, np.ndarray], n: int, size: int) -> None:
+    t = np.arange(n) / 1000
+    with McapLogWriter(path, joint_names=JOINTS, coordinate_names=COORDS, active_names=ACTIVE,
+                       reaction_names=REACTION, check_names=CHECKS, desired_names=DESIRED,
+                       frame_names=FRAMES) as w:
+        for first in range(0, n, size):
+            rows = slice(first, first + size)
+            w.write_block(t[rows], **{k: v[rows] for k, v in arrays.items()})
+        w.close({})
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=5000)
@@ -201,12 +227,15 @@ def main() -> None:
     args = parser.parse_args()
     samples = [sample(i) for i in range(100)]
     n = args.samples
+    arrays = blocks(samples, n)
     candidates: dict[str, Callable[[Path], None]] = {
         "json + mcap": lambda p: run_json_mcap(p, samples, n, lambda m: _STDLIB(m).encode()),
         "orjson + mcap": lambda p: run_json_mcap(p, samples, n, orjson.dumps),
         "protobuf + mcap": lambda p: run_protobuf_mcap(p, samples, n),
         "sdk objects": lambda p: run_sdk_objects(p, samples, n),
         "McapLogWriter": lambda p: run_writer(p, samples, n),
+        **{f"write_block {size}": lambda p, size=size: run_blocks(p, arrays, n, size)
+           for size in (64, 256)},
     }
     print(f"{n} samples (6 joints, {len(FRAMES)} frames, {len(COORDS)} coordinates, "
           f"{len(ACTIVE) + len(REACTION)} λ, {len(CHECKS)} checks) at 1 kHz; best of "

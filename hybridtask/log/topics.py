@@ -67,6 +67,14 @@ class Block:
     desired: np.ndarray
     checks: np.ndarray
 
+    def rows(self, rows: slice) -> Block:
+        """The samples ``rows`` of the block."""
+        return Block(
+            q=self.q[rows], qdot=self.qdot[rows], qddot=self.qddot[rows], u=self.u[rows],
+            frames=self.frames, poses=self.poses[rows], s=self.s[rows], sdot=self.sdot[rows],
+            sddot=self.sddot[rows], wrench6=self.wrench6[rows], lambda_A=self.lambda_A[rows],
+            lambda_R=self.lambda_R[rows], desired=self.desired[rows], checks=self.checks[rows])
+
 
 class Topic:
     """A topic: its name, its schema and the messages it builds from a block of samples."""

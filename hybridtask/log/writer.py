@@ -8,9 +8,12 @@ SDK writes no wall-clock time: the same samples give the same bytes.
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import itertools
 import json
 import math
+import operator
 import os
 import weakref
 from collections.abc import Callable, Mapping, Sequence
@@ -38,6 +41,7 @@ SUMMARY_METADATA = "hybridtask.summary"
 # files by it), since the header's library is the SDK's.
 PROFILE = "hybridtask"
 _NS = 1_000_000_000
+_ROWS = 64  # samples packed at once: larger buffers would cost fresh memory pages each time
 
 
 def _sdk_version() -> str:
@@ -501,47 +505,55 @@ class McapLogWriter:
         """Pack and log the samples of ``block`` at times ``t`` [s], up to the first one
         refused (its time, or a NaN or inf in it), then raise that sample's error."""
         ns, error = self._times(t)
-        count = len(ns)
-        doubles = np.hstack([topic.doubles(block)[:count] for topic, _ in self._channels])
-        finite = np.isfinite(doubles)
-        if not finite.all():  # the first sample with a NaN or an inf, its first field
-            count = int(np.argmin(finite.all(axis=1)))
-            column = int(np.argmin(finite[count]))
-            label = self._layouts(block, 0).labels[column]
-            widths = np.cumsum([topic.doubles(block).shape[1] for topic, _ in self._channels])
-            topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
-            ns = ns[:count]
-            error = NumericalError(
-                f"MCAP log topic {topic.topic}",
-                f"non-finite value {float(doubles[count, column])} in field '{label}' at "
-                f"t={t[count]} s (the sample was not written)",
-            )
-        if count:
-            self._log(np.array(ns, np.int64), block, doubles[:count])
+        for first in range(0, len(ns), _ROWS):
+            rows = ns[first:first + _ROWS]
+            part = block if len(rows) == len(t) else block.rows(slice(first, first + len(rows)))
+            doubles = np.hstack([topic.doubles(part) for topic, _ in self._channels])
+            finite = np.isfinite(doubles)
+            if not finite.all():  # the first sample with a NaN or an inf, its first field
+                bad = int(np.argmin(finite.all(axis=1)))
+                if bad:
+                    self._log(np.array(rows[:bad], np.int64), part, doubles[:bad])
+                column = int(np.argmin(finite[bad]))
+                label = self._layouts(part, 0).labels[column]
+                widths = np.cumsum([topic.doubles(part).shape[1] for topic, _ in self._channels])
+                topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
+                raise NumericalError(
+                    f"MCAP log topic {topic.topic}",
+                    f"non-finite value {float(doubles[bad, column])} in field '{label}' at "
+                    f"t={t[first + bad]} s (the sample was not written)",
+                )
+            self._log(np.array(rows, np.int64), part, doubles)
         if error is not None:
             raise error
 
     def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
         """Pack the messages of the samples at times ``ns`` [ns] (their ``doubles`` one row
-        each), then log them in order."""
-        count = len(ns)
+        each), then log them in order: sample after sample, topic after topic."""
+        count, topics = len(ns), len(self._channels)
         groups = [(rows, self._packer(block, stamps.shape[1]), stamps)
                   for rows, stamps in timestamps(ns)]
-        rows_of: list[tuple[bytes, int, list[tuple[int, int]]]] = [(b"", 0, [])] * count
+        messages: list[bytes] = []
         for rows, packer, stamps in groups:
             data = packer.pack(stamps, doubles[rows])
-            size, bounds = packer.size, packer.bounds
+            # a row's messages follow each other: where each message starts, in order
+            starts = np.array([a for a, _ in packer.bounds])
+            cuts = (np.arange(len(data) // packer.size)[:, None] * packer.size + starts)
+            ends = [*cuts.reshape(-1).tolist(), len(data)]
+            packed = [data[a:b] for a, b in itertools.pairwise(ends)]
             if len(groups) == 1:
-                rows_of = [(data, r * size, bounds) for r in range(count)]
-            else:
-                for k, r in enumerate(np.arange(count)[rows].tolist()):
-                    rows_of[r] = (data, k * size, bounds)
-        logs = [log for _, log in self._channels]
+                messages = packed
+                continue
+            if not messages:
+                messages = [b""] * (count * topics)
+            for k, r in enumerate(np.arange(count)[rows].tolist()):
+                messages[r * topics:(r + 1) * topics] = packed[k * topics:(k + 1) * topics]
+        logs = [log for _, log in self._channels] * count
+        times = np.repeat(ns, topics).tolist()
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
-                for time, (data, base, bounds) in zip(ns.tolist(), rows_of, strict=True):
-                    for log, (a, b) in zip(logs, bounds, strict=True):  # an interrupt there
-                        log(data[base + a:base + b], time)  # would break its writer
+                # an interrupt there would break its writer
+                collections.deque(map(operator.call, logs, messages, times), maxlen=0)
         except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
             self._write_failed(err)
         if self._sink.error is not None:
