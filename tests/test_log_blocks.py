@@ -138,6 +138,34 @@ def test_blocks_write_the_bytes_of_samples(tmp_path: Path, sizes: list[int]) -> 
     assert [last["rotation"][c] for c in "xyzw"] == a["poses"][17, -4:].tolist()
 
 
+def test_samples_and_blocks_mix(tmp_path: Path) -> None:
+    a = _arrays(len(TIMES))
+    path = tmp_path / "mixed.mcap"
+    with _writer(path) as w:
+        for i in range(30):
+            w.write_sample(TIMES[i], **_sample(a, i))
+        w.write_block(np.array(TIMES[30:150]), **_block(a, slice(30, 150)))
+        for i in range(150, len(TIMES)):
+            w.write_sample(TIMES[i], **_sample(a, i))
+        w.close({"passed": True})
+    assert _digest(path) == DIGEST
+
+
+def test_a_nan_late_in_a_long_block(tmp_path: Path) -> None:
+    a = _arrays(200)
+    block = _block(a, slice(0, 200))
+    block["u"] = block["u"].copy()
+    block["u"][130, 5] = -math.inf
+    path = tmp_path / "run.mcap"
+    with _writer(path) as w:
+        with pytest.raises(NumericalError, match=r"-inf in field 'joints\[joint6\]\.effort' "
+                                                 r"at t=0\.13 s"):
+            w.write_block(np.arange(200) / 1000, **block)
+        w.close({})
+    np.testing.assert_array_equal(
+        log_arrays(path, "/joint_states", ["joints.effort"])["joints.effort"], a["u"][:130])
+
+
 @pytest.mark.parametrize(
     ("field", "column", "topic", "where"),
     [

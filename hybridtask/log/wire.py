@@ -156,7 +156,8 @@ class Packer:
     """Writes the messages of fixed layouts (one message of each) for a block of samples: their
     timestamp, then their doubles, one row per sample."""
 
-    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "bounds", "labels", "size")
+    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "bounds", "labels", "size",
+                 "starts")
 
     def __init__(self, layouts: Sequence[Layout]) -> None:
         """The layouts compiled, their messages one after the other; the doubles of each take
@@ -188,6 +189,7 @@ class Packer:
         self._stamp_size = stamp_sizes.pop() if stamp_sizes else 0
         doubles.sort()
         self.size = len(template)  # bytes of a row
+        self.starts = [a for a, _ in self.bounds]  # where each message starts in a row
         self._template = np.frombuffer(bytes(template), np.uint8)
         # the byte columns of the doubles, in the order of their values, then of the stamps
         offsets = np.array([offset for _, offset, _ in doubles], np.intp)

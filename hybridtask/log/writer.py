@@ -126,6 +126,17 @@ def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str
     return tuple(keys), poses
 
 
+def _block(frames: tuple[tuple[str, str], ...], rows: np.ndarray,
+           widths: Mapping[str, int]) -> Block:
+    """The samples ``rows`` (one a row: the numbers of each field of :class:`Block` in turn,
+    ``widths`` of them) as a block."""
+    views, first = {}, 0
+    for what, width in widths.items():
+        views[what] = rows[:, first:first + width]
+        first += width
+    return Block(frames=frames, **views)
+
+
 def _frame_pairs(names: Sequence[str] | None,
                  parents: Sequence[str] | None) -> tuple[tuple[str, str], ...] | None:
     """``((child, parent), ...)`` of the frames given at construction."""
@@ -284,7 +295,10 @@ class McapLogWriter:
         self._frames = _frame_pairs(frame_names, frame_parents)
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
         self._library = default_library() if library is None else library
-        self._last_ns = -1
+        self._last_ns = -1  # the log time of the last sample accepted [ns]
+        # samples accepted by write_sample, written as a block of _ROWS (or by the next
+        # write_block, or close): their times [ns], /tf frames and numbers
+        self._queue: list[tuple[int, tuple[tuple[str, str], ...], np.ndarray]] = []
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
         options = MCAPWriteOptions(
@@ -393,9 +407,15 @@ class McapLogWriter:
         log_time = publish_time = round(t·1e9) ns. Arrays may be numpy arrays or sequences;
         ``frames`` maps a child frame to ``(position xyz, quaternion xyzw, parent frame)``.
         A NaN or inf anywhere raises :class:`NumericalError` naming the topic and field,
-        and nothing of the sample is written. The same as :meth:`write_block` of one sample.
+        and nothing of the sample is written. The sample is checked here and written with
+        the next ones as one block (of 64, or at the next :meth:`write_block` or
+        :meth:`close`): the bytes of :meth:`write_block` of one sample; an error of the
+        file itself (a full disk) is raised by the call that writes the block.
         """
         self._check_open()
+        ns, error = self._times([t])
+        if error is not None:
+            raise error
         n, e = len(self._joints), len(self._coords)
         tf_keys, poses = _frames(frames)
         if not self._channels:
@@ -417,11 +437,26 @@ class McapLogWriter:
             for what, part in parts.items():
                 _numbers(part, "frames" if what == "poses" else what)
             raise
-        views, first = {}, 0
-        for what, part in parts.items():
-            views[what] = row[:, first:first + len(part)]
-            first += len(part)
-        self._write([t], Block(frames=tf_keys, **views))
+        if not np.isfinite(row).all():
+            block = _block(tf_keys, row, {what: len(part) for what, part in parts.items()})
+            doubles = self._doubles(block)
+            raise self._nonfinite(block, doubles, np.isfinite(doubles), [t])
+        if self._queue and self._queue[-1][1] != tf_keys:
+            self._flush()  # another layout of /tf
+        self._queue.append((ns[0], tf_keys, row))
+        self._last_ns = ns[0]
+        if len(self._queue) == _ROWS:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Write the samples queued by :meth:`write_sample` (checked already), as a block."""
+        queue, self._queue = self._queue, []
+        if queue:
+            frames = queue[0][1]
+            block = _block(frames, np.concatenate([row for *_, row in queue]),
+                           self._widths(frames))
+            self._log(np.array([ns for ns, _, _ in queue], np.int64), block,
+                      self._doubles(block))
 
     def write_block(
         self,
@@ -453,6 +488,7 @@ class McapLogWriter:
         before it are written, and neither the sample it names nor any after it.
         """
         self._check_open()
+        self._flush()
         if not self._channels or self._frames is None:
             raise ValueError("write_block needs the desired_names and the frame_names at "
                              "construction")
@@ -501,6 +537,33 @@ class McapLogWriter:
             last = ns
         return out, None
 
+    def _doubles(self, block: Block) -> np.ndarray:
+        """The doubles of every topic, one row per sample, in the order of the channels."""
+        return np.concatenate([topic.doubles(block) for topic, _ in self._channels], axis=1)
+
+    def _widths(self, frames: tuple[tuple[str, str], ...]) -> dict[str, int]:
+        """How many numbers each field of a sample has (in the order of :class:`Block`)."""
+        n, e = len(self._joints), len(self._coords)
+        return {"q": n, "qdot": n, "qddot": n, "u": n, "poses": 7 * len(frames), "s": e,
+                "sdot": e, "sddot": e, "wrench6": 6, "lambda_A": len(self._active),
+                "lambda_R": len(self._reaction), "desired": len(self._desired or ()),
+                "checks": len(self._checks)}
+
+    def _nonfinite(self, block: Block, doubles: np.ndarray, finite: np.ndarray,
+                   t: list[Any]) -> NumericalError:
+        """The error of the first sample of ``block`` with a NaN or an inf (``finite``: which
+        of its ``doubles`` are finite), naming its topic, its first such field, its time."""
+        bad = int(np.argmin(finite.all(axis=1)))
+        column = int(np.argmin(finite[bad]))
+        label = self._layouts(block, 0).labels[column]
+        widths = np.cumsum([topic.doubles(block).shape[1] for topic, _ in self._channels])
+        topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
+        return NumericalError(
+            f"MCAP log topic {topic.topic}",
+            f"non-finite value {float(doubles[bad, column])} in field '{label}' at "
+            f"t={t[bad]} s (the sample was not written)",
+        )
+
     def _write(self, t: list[Any], block: Block) -> None:
         """Pack and log the samples of ``block`` at times ``t`` [s], up to the first one
         refused (its time, or a NaN or inf in it), then raise that sample's error."""
@@ -508,21 +571,13 @@ class McapLogWriter:
         for first in range(0, len(ns), _ROWS):
             rows = ns[first:first + _ROWS]
             part = block if len(rows) == len(t) else block.rows(slice(first, first + len(rows)))
-            doubles = np.hstack([topic.doubles(part) for topic, _ in self._channels])
+            doubles = self._doubles(part)
             finite = np.isfinite(doubles)
-            if not finite.all():  # the first sample with a NaN or an inf, its first field
+            if not finite.all():  # the samples before the first with a NaN or an inf
                 bad = int(np.argmin(finite.all(axis=1)))
                 if bad:
                     self._log(np.array(rows[:bad], np.int64), part, doubles[:bad])
-                column = int(np.argmin(finite[bad]))
-                label = self._layouts(part, 0).labels[column]
-                widths = np.cumsum([topic.doubles(part).shape[1] for topic, _ in self._channels])
-                topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
-                raise NumericalError(
-                    f"MCAP log topic {topic.topic}",
-                    f"non-finite value {float(doubles[bad, column])} in field '{label}' at "
-                    f"t={t[first + bad]} s (the sample was not written)",
-                )
+                raise self._nonfinite(part, doubles, finite, t[first:])
             self._log(np.array(rows, np.int64), part, doubles)
         if error is not None:
             raise error
@@ -536,10 +591,10 @@ class McapLogWriter:
         messages: list[bytes] = []
         for rows, packer, stamps in groups:
             data = packer.pack(stamps, doubles[rows])
-            # a row's messages follow each other: where each message starts, in order
-            starts = np.array([a for a, _ in packer.bounds])
-            cuts = (np.arange(len(data) // packer.size)[:, None] * packer.size + starts)
-            ends = [*cuts.reshape(-1).tolist(), len(data)]
+            # a row's messages follow each other: where each one starts, in order
+            ends = [base + a for base in range(0, len(data), packer.size)
+                    for a in packer.starts]
+            ends.append(len(data))
             packed = [data[a:b] for a, b in itertools.pairwise(ends)]
             if len(groups) == 1:
                 messages = packed
@@ -549,7 +604,7 @@ class McapLogWriter:
             for k, r in enumerate(np.arange(count)[rows].tolist()):
                 messages[r * topics:(r + 1) * topics] = packed[k * topics:(k + 1) * topics]
         logs = [log for _, log in self._channels] * count
-        times = np.repeat(ns, topics).tolist()
+        times = [time for time in ns.tolist() for _ in range(topics)]
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
                 # an interrupt there would break its writer
@@ -581,6 +636,7 @@ class McapLogWriter:
         if self._state == "aborted":
             raise RuntimeError(f"{self.path}: the log writer was aborted")
         try:
+            self._flush()
             if not self._channels:
                 self._register_all()
             metadata = summary_metadata(summary or {})
@@ -613,6 +669,7 @@ class McapLogWriter:
         """Drop the log: remove the temporary file; the final path is left untouched."""
         if self._state == "open":
             self._state = "aborted"
+        self._queue.clear()
         self._finalizer()
 
     def __enter__(self) -> McapLogWriter:
