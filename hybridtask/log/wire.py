@@ -15,6 +15,7 @@ parser reads back to the same message (proto3 parsers accept an explicit default
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -59,26 +60,25 @@ def _stamp_pattern(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, 
     return np.array(seconds), np.array(shift), np.array(keep), np.array(add)
 
 
-def timestamps(ns: np.ndarray) -> Iterator[tuple[slice | np.ndarray, np.ndarray]]:
+def timestamps(ns: np.ndarray) -> Iterator[tuple[slice, np.ndarray]]:
     """``google.protobuf.Timestamp`` message bodies of times ``ns`` [ns] (int64, ≥ 0): seconds
     (field 1), nanos (field 2), both varints, both always written.
 
-    Yields ``(rows, stamps)``: the rows of ``ns`` whose varints have the same sizes, and their
-    bodies, ``(rows, size)`` bytes; every row once.
+    Yields ``(rows, stamps)``: each run of consecutive rows whose varints have the same sizes
+    (a few for sorted times), and their bodies, ``(rows, size)`` bytes.
     """
-    sec, nsec = np.divmod(ns[:, None], 1_000_000_000)
-    # 16 × (bytes of the seconds' varint) + bytes of the nanos' varint
-    code = (np.searchsorted(_VARINT_LIMITS, np.hstack((sec, nsec)), side="right")
-            @ np.array([16, 1]) + 17)
-    rows_of: list[slice | np.ndarray]
-    if len(code) < 2 or code.min() == code.max():
-        rows_of = [slice(None)] if len(code) else []
-    else:
-        rows_of = [np.flatnonzero(code == c) for c in np.unique(code)]
-    for rows in rows_of:
-        seconds, shift, keep, add = _stamp_pattern(*divmod(int(code[rows][0]), 16))
-        values = np.where(seconds, sec[rows], nsec[rows])
-        yield rows, ((values >> shift) & keep | add).astype(np.uint8)
+    if len(ns) == 0:
+        return
+    sec, nsec = np.divmod(ns, 1_000_000_000)
+    # 16 × (bytes of the seconds' varint − 1) + bytes of the nanos' varint − 1
+    code = (np.searchsorted(_VARINT_LIMITS, sec, side="right") * 16
+            + np.searchsorted(_VARINT_LIMITS, nsec, side="right"))
+    cuts = [0, *(np.flatnonzero(code[1:] != code[:-1]) + 1).tolist(), len(ns)]
+    for a, b in itertools.pairwise(cuts):
+        high, low = divmod(int(code[a]), 16)
+        seconds, shift, keep, add = _stamp_pattern(high + 1, low + 1)
+        values = np.where(seconds, sec[a:b, None], nsec[a:b, None])
+        yield slice(a, b), ((values >> shift) & keep | add).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,7 @@ class Packer:
         self._stamp_size = stamp_sizes.pop() if stamp_sizes else 0
         doubles.sort()
         self.size = len(template)  # bytes of a row
-        self.starts = [a for a, _ in self.bounds]  # where each message starts in a row
+        self.starts = np.array([a for a, _ in self.bounds])  # where each message starts
         self._template = np.frombuffer(bytes(template), np.uint8)
         # the byte columns of the doubles, in the order of their values, then of the stamps
         offsets = np.array([offset for _, offset, _ in doubles], np.intp)

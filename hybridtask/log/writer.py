@@ -585,26 +585,17 @@ class McapLogWriter:
     def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
         """Pack the messages of the samples at times ``ns`` [ns] (their ``doubles`` one row
         each), then log them in order: sample after sample, topic after topic."""
-        count, topics = len(ns), len(self._channels)
-        groups = [(rows, self._packer(block, stamps.shape[1]), stamps)
-                  for rows, stamps in timestamps(ns)]
+        topics = len(self._channels)
         messages: list[bytes] = []
-        for rows, packer, stamps in groups:
+        for rows, stamps in timestamps(ns):  # runs of samples, in order
+            packer = self._packer(block, stamps.shape[1])
             data = packer.pack(stamps, doubles[rows])
             # a row's messages follow each other: where each one starts, in order
-            ends = [base + a for base in range(0, len(data), packer.size)
-                    for a in packer.starts]
+            ends = (np.arange(0, len(data), packer.size)[:, None] + packer.starts).ravel().tolist()
             ends.append(len(data))
-            packed = [data[a:b] for a, b in itertools.pairwise(ends)]
-            if len(groups) == 1:
-                messages = packed
-                continue
-            if not messages:
-                messages = [b""] * (count * topics)
-            for k, r in enumerate(np.arange(count)[rows].tolist()):
-                messages[r * topics:(r + 1) * topics] = packed[k * topics:(k + 1) * topics]
-        logs = [log for _, log in self._channels] * count
-        times = [time for time in ns.tolist() for _ in range(topics)]
+            messages += map(data.__getitem__, map(slice, ends, itertools.islice(ends, 1, None)))
+        logs = [log for _, log in self._channels] * len(ns)
+        times = np.repeat(ns, topics).tolist()
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
                 # an interrupt there would break its writer
