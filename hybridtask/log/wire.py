@@ -1,11 +1,13 @@
-"""Protobuf wire format of fixed-layout messages, packed by one ``struct`` call per message.
+"""Protobuf wire format of fixed-layout messages, packed a block of samples at a time.
 
 Every message hybridtask logs has the same layout at every sample: the same fields, the same
 strings (joint and frame names), a double in each numeric field. Only the numbers change, and
 the timestamp, whose varints change length. A :class:`Layout` is the message as pieces —
 constant bytes and slots — laid out once from the message's descriptor (field numbers and
-types are taken from it, never written by hand); :meth:`Layout.packer` turns it into a
-:class:`Packer` that writes one message from the slots' values.
+types are taken from it, never written by hand); a :class:`Packer` compiles layouts (one
+per topic) and writes their messages for N samples with a few numpy operations: the constant
+bytes copied to every row, the doubles' little-endian bytes and the timestamp scattered into
+their columns.
 
 Every field is written, zeros included, in the order it is laid out: valid protobuf that any
 parser reads back to the same message (proto3 parsers accept an explicit default value).
@@ -13,14 +15,15 @@ parser reads back to the same message (proto3 parsers accept an explicit default
 
 from __future__ import annotations
 
-import operator
-import struct
-from collections.abc import Sequence
+import itertools
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from functools import cache
 
+import numpy as np
 from google.protobuf.descriptor import Descriptor, FieldDescriptor
 
-__all__ = ["Layout", "Packer", "timestamp_bytes"]
+__all__ = ["Layout", "Packer", "timestamps"]
 
 _VARINT = 0
 _FIXED64 = 1
@@ -42,9 +45,40 @@ def varint(n: int) -> bytes:
     return bytes(out)
 
 
-def timestamp_bytes(sec: int, nsec: int) -> bytes:
-    """A ``google.protobuf.Timestamp`` message body: seconds (field 1), nanos (field 2)."""
-    return b"\x08" + varint(sec) + b"\x10" + varint(nsec)
+_VARINT_LIMITS = np.array([1 << (7 * k) for k in range(1, 9)], np.int64)
+
+
+@cache
+def _stamp_pattern(a: int, b: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per byte of a timestamp body of an ``a``-byte seconds and a ``b``-byte nanos varint:
+    whether its value is the seconds, its shift, the mask kept and the bits added (tags,
+    continuation bits)."""
+    seconds = [True] * (1 + a) + [False] * (1 + b)
+    shift = [0, *range(0, 7 * a, 7), 0, *range(0, 7 * b, 7)]
+    keep = [0, *[0x7F] * a, 0, *[0x7F] * b]
+    add = [0x08, *[0x80] * (a - 1), 0, 0x10, *[0x80] * (b - 1), 0]
+    return np.array(seconds), np.array(shift), np.array(keep), np.array(add)
+
+
+def timestamps(ns: np.ndarray) -> Iterator[tuple[slice, np.ndarray]]:
+    """``google.protobuf.Timestamp`` message bodies of times ``ns`` [ns] (int64, ≥ 0): seconds
+    (field 1), nanos (field 2), both varints, both always written.
+
+    Yields ``(rows, stamps)``: each run of consecutive rows whose varints have the same sizes
+    (a few for sorted times), and their bodies, ``(rows, size)`` bytes.
+    """
+    if len(ns) == 0:
+        return
+    sec, nsec = np.divmod(ns, 1_000_000_000)
+    # 16 × (bytes of the seconds' varint − 1) + bytes of the nanos' varint − 1
+    code = (np.searchsorted(_VARINT_LIMITS, sec, side="right") * 16
+            + np.searchsorted(_VARINT_LIMITS, nsec, side="right"))
+    cuts = [0, *(np.flatnonzero(code[1:] != code[:-1]) + 1).tolist(), len(ns)]
+    for a, b in itertools.pairwise(cuts):
+        high, low = divmod(int(code[a]), 16)
+        seconds, shift, keep, add = _stamp_pattern(high + 1, low + 1)
+        values = np.where(seconds, sec[a:b, None], nsec[a:b, None])
+        yield slice(a, b), ((values >> shift) & keep | add).astype(np.uint8)
 
 
 @dataclass(frozen=True)
@@ -55,10 +89,6 @@ class _Slot:
     index: int  # where its value is in the values given to :meth:`Packer.pack`
     label: str  # the field path, e.g. ``joints[elbow].velocity``
     is_time: bool = False
-
-    @property
-    def code(self) -> str:
-        return f"{self.size}s" if self.is_time else "d"
 
 
 @dataclass
@@ -121,45 +151,63 @@ class Layout:
             sub.double(n, first + i, f"{name}.{n}")
         return self.add(name, sub)
 
-    def packer(self) -> Packer:
-        """The compiled layout."""
-        consts: list[bytes] = [b""]
-        slots: list[_Slot] = []
-        for piece in self.pieces:
-            if isinstance(piece, bytes):
-                consts[-1] += piece
-            else:
-                slots.append(piece)
-                consts.append(b"")
-        fmt = "<" + "".join(f"{len(c)}s{s.code}" for c, s in zip(consts, slots, strict=False))
-        fmt += f"{len(consts[-1])}s"
-        args: list[bytes | float] = []
-        for c in consts[:-1]:
-            args += [c, 0.0]
-        args.append(consts[-1])
-        doubles = sorted((s.index, s.label) for s in slots if not s.is_time)
-        if [i for i, _ in doubles] != list(range(1, len(doubles) + 1)):
-            raise ValueError(f"{self.descriptor.full_name}: the slots do not take values[1:] "
-                             "once each")
-        return Packer(struct.Struct(fmt), args, [s.index for s in slots],
-                      tuple(label for _, label in doubles))
-
 
 class Packer:
-    """Writes one message of a fixed layout from ``values``: the timestamp, then the doubles."""
+    """Writes the messages of fixed layouts (one message of each) for a block of samples: their
+    timestamp, then their doubles, one row per sample."""
 
-    __slots__ = ("_args", "_pick", "_struct", "labels")
+    __slots__ = ("_columns", "_stamp_size", "_template", "_times", "bounds", "labels", "size",
+                 "starts")
 
-    def __init__(self, st: struct.Struct, args: list[bytes | float], order: list[int],
-                 labels: tuple[str, ...]) -> None:
-        self._struct = st
-        self._args = args
-        self._pick = operator.itemgetter(*order) if len(order) > 1 else (
-            lambda v: (v[order[0]],) if order else ())
-        self.labels = labels  # the field path of values[1:], in order
+    def __init__(self, layouts: Sequence[Layout]) -> None:
+        """The layouts compiled, their messages one after the other; the doubles of each take
+        ``values[1:]`` once each, those of all are given in the order of the layouts."""
+        template = bytearray()
+        self._times: list[int] = []  # where each timestamp body starts
+        self.bounds: list[tuple[int, int]] = []  # each message's bytes in a row
+        doubles: list[tuple[int, int, str]] = []  # (index, offset, label)
+        stamp_sizes = set()
+        for layout in layouts:
+            start, first, found = len(template), len(doubles), []
+            for piece in layout.pieces:
+                if isinstance(piece, _Slot):
+                    if piece.is_time:
+                        self._times.append(len(template))
+                        stamp_sizes.add(piece.size)
+                    else:
+                        found.append(piece.index)
+                        doubles.append((first + piece.index, len(template), piece.label))
+                    template += bytes(piece.size)
+                else:
+                    template += piece
+            if sorted(found) != list(range(1, len(found) + 1)):
+                raise ValueError(f"{layout.descriptor.full_name}: the slots do not take "
+                                 "values[1:] once each")
+            self.bounds.append((start, len(template)))
+        if len(stamp_sizes) > 1:
+            raise ValueError(f"timestamps of different sizes {sorted(stamp_sizes)}")
+        self._stamp_size = stamp_sizes.pop() if stamp_sizes else 0
+        doubles.sort()
+        self.size = len(template)  # bytes of a row
+        self.starts = np.array([a for a, _ in self.bounds])  # where each message starts
+        self._template = np.frombuffer(bytes(template), np.uint8)
+        # the byte columns of the doubles, in the order of their values, then of the stamps
+        offsets = np.array([offset for _, offset, _ in doubles], np.intp)
+        self._columns = np.concatenate([
+            (offsets[:, None] + np.arange(8)).reshape(-1),
+            *(np.arange(start, start + self._stamp_size) for start in self._times)])
+        self.labels = tuple(label for _, _, label in doubles)  # each double's field path
 
-    def pack(self, values: Sequence[bytes | float]) -> bytes:
-        """The message with ``values[0]`` as every timestamp and ``values[1:]`` as doubles."""
-        args = self._args
-        args[1::2] = self._pick(values)
-        return self._struct.pack(*args)
+    def pack(self, stamps: np.ndarray, doubles: np.ndarray) -> bytes:
+        """The messages of every row, row after row (each message at :attr:`bounds` in its
+        row of :attr:`size` bytes): ``stamps`` (N, stamp size) bytes as every timestamp,
+        ``doubles`` (N, len(labels)) as the doubles."""
+        if self._times and stamps.shape[1] != self._stamp_size:
+            raise ValueError(f"timestamps of {stamps.shape[1]} bytes in a layout of "
+                             f"{self._stamp_size}")
+        out = np.empty((len(doubles), self.size), np.uint8)
+        out[:] = self._template
+        out[:, self._columns] = np.concatenate(
+            [np.ascontiguousarray(doubles, "<f8").view(np.uint8), *[stamps] * len(self._times)],
+            axis=1)
+        return out.tobytes()

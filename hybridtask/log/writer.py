@@ -1,18 +1,20 @@
 """Streaming, atomic MCAP writer of a task's samples: protobuf messages, the Foxglove SDK.
 
-Each message is packed from its topic's fixed layout (:mod:`hybridtask.log.wire`) and handed
-as bytes to the Foxglove SDK's MCAP writer (``foxglove-sdk``, a Rust core), which chunks,
-compresses (zstd) and checksums the file. The SDK writes no wall-clock time: the same samples
-give the same bytes.
+The messages of a block of samples are packed at once from their topic's fixed layout
+(:mod:`hybridtask.log.wire`) and handed one by one as bytes to the Foxglove SDK's MCAP writer
+(``foxglove-sdk``, a Rust core), which chunks, compresses (zstd) and checksums the file. The
+SDK writes no wall-clock time: the same samples give the same bytes.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import itertools
 import json
 import math
+import operator
 import os
-import struct
 import weakref
 from collections.abc import Callable, Mapping, Sequence
 from importlib.metadata import PackageNotFoundError, version
@@ -28,8 +30,8 @@ from hybridtask import __version__ as hybridtask_version
 from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.inputs import reason_of
 from hybridtask.log.schemas import OwnSchemas, field_names, file_descriptor_set
-from hybridtask.log.topics import TOPICS, Names, Sample, Topic
-from hybridtask.log.wire import Packer, timestamp_bytes
+from hybridtask.log.topics import TOPICS, Block, Names, Topic
+from hybridtask.log.wire import Packer, timestamps
 from hybridtask.outputs import file_mode, fsync_dir, signals_deferred, temporary_beside
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
@@ -39,6 +41,7 @@ SUMMARY_METADATA = "hybridtask.summary"
 # files by it), since the header's library is the SDK's.
 PROFILE = "hybridtask"
 _NS = 1_000_000_000
+_ROWS = 64  # samples packed at once: larger buffers would cost fresh memory pages each time
 
 
 def _sdk_version() -> str:
@@ -65,11 +68,20 @@ def _names(names: Sequence[str], what: str) -> tuple[str, ...]:
     return out
 
 
-def _floats(x: Any, n: int, what: str) -> list[Any]:
-    """The ``n`` numbers of an array or a list, as a list (numpy arrays with ``tolist``).
+def _numbers(x: Any, what: str) -> np.ndarray:
+    """``x`` as a float64 array; integers and booleans are numbers, anything else is not."""
+    a = x if isinstance(x, np.ndarray) else np.asarray(x)
+    if a.dtype.kind not in "biuf":
+        bad = [v for v in a.reshape(-1).tolist() if not isinstance(v, int | float)]
+        if bad:
+            raise ValueError(f"{what}: {bad[0]!r} is not a number; expected numbers")
+        if a.dtype.kind != "O":
+            raise ValueError(f"{what}: expected numbers, got an array of {a.dtype}")
+    return a.astype(np.float64, copy=False)
 
-    Their being numbers is checked when the sample's messages are packed.
-    """
+
+def _floats(x: Any, n: int, what: str) -> list[Any]:
+    """The ``n`` numbers of an array or a list, as a list (numpy arrays with ``tolist``)."""
     if type(x) is list:
         v = x
     elif isinstance(x, np.ndarray):
@@ -79,6 +91,14 @@ def _floats(x: Any, n: int, what: str) -> list[Any]:
     if len(v) != n:
         raise ValueError(f"{what}: expected {n} values, got {len(v)}")
     return v
+
+
+def _rows(x: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """An array of a block, of shape ``shape`` (one row per sample)."""
+    a = _numbers(x, what)
+    if a.shape != shape:
+        raise ValueError(f"{what}: expected an array of shape {shape}, got {a.shape}")
+    return a
 
 
 def _named(names: tuple[str, ...], values: Mapping[str, Any], what: str) -> list[Any]:
@@ -101,16 +121,37 @@ def _frames(frames: Mapping[str, tuple[Any, Any, str]]) -> tuple[tuple[tuple[str
             raise ValueError(f"frames[{child}]: expected a position of 3 values and a "
                              f"quaternion of 4, got {len(pos)} and {len(quat)}")
         keys.append((child, parent))
-        poses.extend(pos)
-        poses.extend(quat)
+        poses.extend(pos.tolist() if isinstance(pos, np.ndarray) else pos)
+        poses.extend(quat.tolist() if isinstance(quat, np.ndarray) else quat)
     return tuple(keys), poses
 
 
-def _first_nonfinite(values: list[float], labels: tuple[str, ...]) -> tuple[str, float] | None:
-    for label, v in zip(labels, values, strict=True):
-        if not math.isfinite(v):
-            return label, v
-    return None
+def _block(frames: tuple[tuple[str, str], ...], rows: np.ndarray,
+           widths: Mapping[str, int]) -> Block:
+    """The samples ``rows`` (one a row: the numbers of each field of :class:`Block` in turn,
+    ``widths`` of them) as a block."""
+    views, first = {}, 0
+    for what, width in widths.items():
+        views[what] = rows[:, first:first + width]
+        first += width
+    return Block(frames=frames, **views)
+
+
+def _frame_pairs(names: Sequence[str] | None,
+                 parents: Sequence[str] | None) -> tuple[tuple[str, str], ...] | None:
+    """``((child, parent), ...)`` of the frames given at construction."""
+    if names is None:
+        if parents is not None:
+            raise ValueError("frame_parents given without frame_names")
+        return None
+    children = _names(names, "frame_names")
+    parents = ("world",) * len(children) if parents is None else tuple(parents)
+    if len(parents) != len(children):
+        raise ValueError(f"frame_parents: expected {len(children)} names, got {len(parents)}")
+    for n in parents:
+        if not isinstance(n, str) or not n:
+            raise ValueError(f"frame_parents: every name must be a non-empty string, got {n!r}")
+    return tuple(zip(children, parents, strict=True))
 
 
 def _json_ready(obj: Any) -> Any:
@@ -214,7 +255,11 @@ class McapLogWriter:
         coordinate_names: names of the environment's coordinates, in the order of ``s``.
         active_names, reaction_names: names of the entries of ``lambda_A`` and ``lambda_R``.
         check_names: names of the checks logged on ``/checks`` every sample.
-        desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's.
+        desired_names: names logged on ``/task/desired``; ``None`` takes the first sample's
+            (:meth:`write_sample` only).
+        frame_names: the child frames of ``/tf`` written by :meth:`write_block`, in the order
+            of its frame arrays (``None``: :meth:`write_block` cannot be used).
+        frame_parents: their parent frames (``None``: ``world`` for every frame).
         attachments: ``(name, media_type, data)`` written at close (task file, URDF).
         library: who wrote the log, the ``library`` key of the ``hybridtask.summary``
             metadata (default :func:`default_library`).
@@ -233,6 +278,8 @@ class McapLogWriter:
         reaction_names: Sequence[str],
         check_names: Sequence[str],
         desired_names: Sequence[str] | None = None,
+        frame_names: Sequence[str] | None = None,
+        frame_parents: Sequence[str] | None = None,
         attachments: Sequence[tuple[str, str, bytes]] = (),
         library: str | None = None,
         chunk_size: int = 1024 * 1024,
@@ -245,9 +292,13 @@ class McapLogWriter:
         self._reaction = _names(reaction_names, "reaction_names")
         self._checks = _names(check_names, "check_names")
         self._desired = None if desired_names is None else _names(desired_names, "desired_names")
+        self._frames = _frame_pairs(frame_names, frame_parents)
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
         self._library = default_library() if library is None else library
-        self._last_ns = -1
+        self._last_ns = -1  # the log time of the last sample accepted [ns]
+        # samples accepted by write_sample, written as a block of _ROWS (or by the next
+        # write_block, or close): their times [ns], /tf frames and numbers
+        self._queue: list[tuple[int, tuple[tuple[str, str], ...], np.ndarray]] = []
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
         options = MCAPWriteOptions(
@@ -277,8 +328,8 @@ class McapLogWriter:
                 raise
         try:
             self._channels: list[tuple[Topic, Callable[..., None]]] = []
-            self._packers: list[dict[Any, Packer]] = [{} for _ in TOPICS]
-            self._last: list[tuple[Any, Packer | None]] = [(None, None) for _ in TOPICS]
+            self._packers: dict[Any, Packer] = {}
+            self._last: tuple[Any, Packer | None] = (None, None)
             self._names: Names | None = None
             if self._desired is not None:
                 self._register_all()
@@ -312,18 +363,23 @@ class McapLogWriter:
             self._messages.append(message)
         self._names = names
 
-    def _packer(self, i: int, topic: Topic, sample: Sample, stamp_size: int) -> Packer:
-        """The topic's packer for this sample's layout (the last one's, most often)."""
-        key = topic.key(sample, stamp_size)
-        last_key, last = self._last[i]
+    def _layouts(self, block: Block, stamp_size: int) -> Packer:
+        """The messages of all topics for this block's layout, compiled."""
+        assert self._names is not None
+        return Packer([topic.layout(message, self._names, block, stamp_size)
+                       for (topic, _), message in zip(self._channels, self._messages,
+                                                      strict=True)])
+
+    def _packer(self, block: Block, stamp_size: int) -> Packer:
+        """The packer of this block's layout (the last one's, most often)."""
+        key = tuple(topic.key(block, stamp_size) for topic, _ in self._channels)
+        last_key, last = self._last
         if last is not None and key == last_key:
             return last
-        packer = self._packers[i].get(key)
+        packer = self._packers.get(key)
         if packer is None:
-            assert self._names is not None
-            packer = topic.layout(self._messages[i], self._names, sample, stamp_size).packer()
-            self._packers[i][key] = packer
-        self._last[i] = (key, packer)
+            packer = self._packers[key] = self._layouts(block, stamp_size)
+        self._last = (key, packer)
         return packer
 
     # -- samples ---------------------------------------------------------------------------
@@ -351,65 +407,204 @@ class McapLogWriter:
         log_time = publish_time = round(t·1e9) ns. Arrays may be numpy arrays or sequences;
         ``frames`` maps a child frame to ``(position xyz, quaternion xyzw, parent frame)``.
         A NaN or inf anywhere raises :class:`NumericalError` naming the topic and field,
-        and nothing of the sample is written.
+        and nothing of the sample is written. The sample is checked here and written with
+        the next ones as one block (of 64, or at the next :meth:`write_block` or
+        :meth:`close`): the bytes of :meth:`write_block` of one sample; an error of the
+        file itself (a full disk) is raised by the call that writes the block.
         """
-        if self._state != "open":
-            raise RuntimeError(f"{self.path}: the log writer is {self._state}")
-        if not math.isfinite(t):
-            raise NumericalError("MCAP log", f"non-finite sample time t={t}")
-        ns = round(t * _NS)
-        if ns < 0 or ns < self._last_ns:
-            raise ValueError(
-                f"sample time t={t} s is negative or before the previous sample "
-                f"({self._last_ns / _NS} s)"
-            )
+        self._check_open()
+        ns, error = self._times([t])
+        if error is not None:
+            raise error
         n, e = len(self._joints), len(self._coords)
         tf_keys, poses = _frames(frames)
         if not self._channels:
             self._desired = _names(list(desired), "desired")
             self._register_all()
-        sample = Sample(
-            q=_floats(q, n, "q"), qdot=_floats(qdot, n, "qdot"),
-            qddot=_floats(qddot, n, "qddot"), u=_floats(u, n, "u"),
-            frames=tf_keys, poses=poses,
-            s=_floats(s, e, "s"), sdot=_floats(sdot, e, "sdot"), sddot=_floats(sddot, e, "sddot"),
-            wrench6=_floats(wrench6, 6, "wrench6"),
-            lambda_A=_floats(lambda_A, len(self._active), "lambda_A"),
-            lambda_R=_floats(lambda_R, len(self._reaction), "lambda_R"),
-            desired=_named(self._desired or (), desired, "desired"),
-            checks=_named(self._checks, checks, "checks"),
+        parts = {
+            "q": _floats(q, n, "q"), "qdot": _floats(qdot, n, "qdot"),
+            "qddot": _floats(qddot, n, "qddot"), "u": _floats(u, n, "u"), "poses": poses,
+            "s": _floats(s, e, "s"), "sdot": _floats(sdot, e, "sdot"),
+            "sddot": _floats(sddot, e, "sddot"), "wrench6": _floats(wrench6, 6, "wrench6"),
+            "lambda_A": _floats(lambda_A, len(self._active), "lambda_A"),
+            "lambda_R": _floats(lambda_R, len(self._reaction), "lambda_R"),
+            "desired": _named(self._desired or (), desired, "desired"),
+            "checks": _named(self._checks, checks, "checks"),
+        }
+        try:
+            row = _numbers([v for part in parts.values() for v in part], "")[None, :]
+        except ValueError:
+            for what, part in parts.items():
+                _numbers(part, "frames" if what == "poses" else what)
+            raise
+        if not np.isfinite(row).all():
+            block = _block(tf_keys, row, {what: len(part) for what, part in parts.items()})
+            doubles = self._doubles(block)
+            raise self._nonfinite(block, doubles, np.isfinite(doubles), [t])
+        if self._queue and self._queue[-1][1] != tf_keys:
+            self._flush()  # another layout of /tf
+        self._queue.append((ns[0], tf_keys, row))
+        self._last_ns = ns[0]
+        if len(self._queue) == _ROWS:
+            self._flush()
+
+    def _flush(self) -> None:
+        """Write the samples queued by :meth:`write_sample` (checked already), as a block."""
+        queue, self._queue = self._queue, []
+        if queue:
+            frames = queue[0][1]
+            block = _block(frames, np.concatenate([row for *_, row in queue]),
+                           self._widths(frames))
+            self._log(np.array([ns for ns, _, _ in queue], np.int64), block,
+                      self._doubles(block))
+
+    def write_block(
+        self,
+        t: Any,
+        *,
+        q: Any,
+        qdot: Any,
+        qddot: Any,
+        u: Any,
+        frame_positions: Any,
+        frame_quaternions: Any,
+        s: Any,
+        sdot: Any,
+        sddot: Any,
+        wrench6: Any,
+        lambda_A: Any,
+        lambda_R: Any,
+        desired: Any,
+        checks: Any,
+    ) -> None:
+        """Write N samples at simulated times ``t`` (N,) [s]: one message on every topic each.
+
+        One row per sample: ``q``, ``qdot``, ``qddot``, ``u`` (N, joints); ``frame_positions``
+        (N, frames, 3) [m] and ``frame_quaternions`` (N, frames, 4) xyzw of the frames given
+        at construction; ``s``, ``sdot``, ``sddot`` (N, coordinates); ``wrench6`` (N, 6);
+        ``lambda_A``, ``lambda_R`` (N, active), (N, reaction); ``desired``, ``checks``
+        (N, names) in the order of ``desired_names``, ``check_names``. The bytes are those
+        of :meth:`write_sample` called for each sample in turn; so is an error: the samples
+        before it are written, and neither the sample it names nor any after it.
+        """
+        self._check_open()
+        self._flush()
+        if not self._channels or self._frames is None:
+            raise ValueError("write_block needs the desired_names and the frame_names at "
+                             "construction")
+        times = _numbers(t, "t")
+        if times.ndim != 1:
+            raise ValueError(f"t: expected an array of shape (N,), got {times.shape}")
+        m = len(times)
+        n, e, k = len(self._joints), len(self._coords), len(self._frames)
+        positions = _rows(frame_positions, (m, k, 3), "frame_positions")
+        quaternions = _rows(frame_quaternions, (m, k, 4), "frame_quaternions")
+        block = Block(
+            q=_rows(q, (m, n), "q"), qdot=_rows(qdot, (m, n), "qdot"),
+            qddot=_rows(qddot, (m, n), "qddot"), u=_rows(u, (m, n), "u"),
+            frames=self._frames,
+            poses=np.concatenate((positions, quaternions), axis=2).reshape(m, 7 * k),
+            s=_rows(s, (m, e), "s"), sdot=_rows(sdot, (m, e), "sdot"),
+            sddot=_rows(sddot, (m, e), "sddot"), wrench6=_rows(wrench6, (m, 6), "wrench6"),
+            lambda_A=_rows(lambda_A, (m, len(self._active)), "lambda_A"),
+            lambda_R=_rows(lambda_R, (m, len(self._reaction)), "lambda_R"),
+            desired=_rows(desired, (m, len(self._desired or ())), "desired"),
+            checks=_rows(checks, (m, len(self._checks)), "checks"),
         )
-        stamp = timestamp_bytes(*divmod(ns, _NS))
-        size = len(stamp)
-        # Pack everything first: a NaN anywhere leaves the sample unwritten.
-        encoded = []
-        for i, (topic, log) in enumerate(self._channels):
-            doubles = topic.doubles(sample)
-            packer = self._packer(i, topic, sample, size)
-            try:
-                total = sum(doubles)
-                if total - total != 0.0:  # an inf or a NaN, or finite values that overflow
-                    hit = _first_nonfinite(doubles, packer.labels)
-                    if hit is not None:
-                        raise NumericalError(
-                            f"MCAP log topic {topic.topic}",
-                            f"non-finite value {hit[1]} in field '{hit[0]}' at t={t} s "
-                            "(the sample was not written)",
-                        )
-                encoded.append((log, packer.pack([stamp, *doubles])))
-            except (TypeError, struct.error):
-                raise ValueError(f"MCAP log topic {topic.topic}: " + ", ".join(
-                    f"{label} is {v!r}" for label, v in zip(packer.labels, doubles, strict=True)
-                    if not isinstance(v, int | float)) + "; expected numbers") from None
+        self._write(times.tolist(), block)
+
+    def _check_open(self) -> None:
+        if self._state != "open":
+            raise RuntimeError(f"{self.path}: the log writer is {self._state}")
+
+    def _times(self, t: list[Any]) -> tuple[list[int], Exception | None]:
+        """The log times [ns] of the samples up to the first whose time is refused, and the
+        error refusing it (``None`` if none is)."""
+        out: list[int] = []
+        last = self._last_ns
+        for x in t:
+            if not math.isfinite(x):
+                return out, NumericalError("MCAP log", f"non-finite sample time t={x}")
+            ns = round(x * _NS)
+            if ns < 0 or ns < last:
+                return out, ValueError(
+                    f"sample time t={x} s is negative or before the previous sample "
+                    f"({last / _NS} s)"
+                )
+            if ns >= 1 << 63:
+                return out, ValueError(f"sample time t={x} s is too late for an MCAP log")
+            out.append(ns)
+            last = ns
+        return out, None
+
+    def _doubles(self, block: Block) -> np.ndarray:
+        """The doubles of every topic, one row per sample, in the order of the channels."""
+        return np.concatenate([topic.doubles(block) for topic, _ in self._channels], axis=1)
+
+    def _widths(self, frames: tuple[tuple[str, str], ...]) -> dict[str, int]:
+        """How many numbers each field of a sample has (in the order of :class:`Block`)."""
+        n, e = len(self._joints), len(self._coords)
+        return {"q": n, "qdot": n, "qddot": n, "u": n, "poses": 7 * len(frames), "s": e,
+                "sdot": e, "sddot": e, "wrench6": 6, "lambda_A": len(self._active),
+                "lambda_R": len(self._reaction), "desired": len(self._desired or ()),
+                "checks": len(self._checks)}
+
+    def _nonfinite(self, block: Block, doubles: np.ndarray, finite: np.ndarray,
+                   t: list[Any]) -> NumericalError:
+        """The error of the first sample of ``block`` with a NaN or an inf (``finite``: which
+        of its ``doubles`` are finite), naming its topic, its first such field, its time."""
+        bad = int(np.argmin(finite.all(axis=1)))
+        column = int(np.argmin(finite[bad]))
+        label = self._layouts(block, 0).labels[column]
+        widths = np.cumsum([topic.doubles(block).shape[1] for topic, _ in self._channels])
+        topic = self._channels[int(np.searchsorted(widths, column, side="right"))][0]
+        return NumericalError(
+            f"MCAP log topic {topic.topic}",
+            f"non-finite value {float(doubles[bad, column])} in field '{label}' at "
+            f"t={t[bad]} s (the sample was not written)",
+        )
+
+    def _write(self, t: list[Any], block: Block) -> None:
+        """Pack and log the samples of ``block`` at times ``t`` [s], up to the first one
+        refused (its time, or a NaN or inf in it), then raise that sample's error."""
+        ns, error = self._times(t)
+        for first in range(0, len(ns), _ROWS):
+            rows = ns[first:first + _ROWS]
+            part = block if len(rows) == len(t) else block.rows(slice(first, first + len(rows)))
+            doubles = self._doubles(part)
+            finite = np.isfinite(doubles)
+            if not finite.all():  # the samples before the first with a NaN or an inf
+                bad = int(np.argmin(finite.all(axis=1)))
+                if bad:
+                    self._log(np.array(rows[:bad], np.int64), part, doubles[:bad])
+                raise self._nonfinite(part, doubles, finite, t[first:])
+            self._log(np.array(rows, np.int64), part, doubles)
+        if error is not None:
+            raise error
+
+    def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
+        """Pack the messages of the samples at times ``ns`` [ns] (their ``doubles`` one row
+        each), then log them in order: sample after sample, topic after topic."""
+        topics = len(self._channels)
+        messages: list[bytes] = []
+        for rows, stamps in timestamps(ns):  # runs of samples, in order
+            packer = self._packer(block, stamps.shape[1])
+            data = packer.pack(stamps, doubles[rows])
+            # a row's messages follow each other: where each one starts, in order
+            ends = (np.arange(0, len(data), packer.size)[:, None] + packer.starts).ravel().tolist()
+            ends.append(len(data))
+            messages += map(data.__getitem__, map(slice, ends, itertools.islice(ends, 1, None)))
+        logs = [log for _, log in self._channels] * len(ns)
+        times = np.repeat(ns, topics).tolist()
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
-                for log, data in encoded:  # an interrupt there would break its writer
-                    log(data, ns)
+                # an interrupt there would break its writer
+                collections.deque(map(operator.call, logs, messages, times), maxlen=0)
         except (OSError, RuntimeError) as err:  # the disk is full, the file system went away
             self._write_failed(err)
         if self._sink.error is not None:
             self._write_failed(self._sink.error)
-        self._last_ns = ns
+        self._last_ns = int(ns[-1])
 
     def _write_failed(self, err: BaseException) -> None:
         """Abort and raise the write error as an input error (exit 2) naming the file."""
@@ -432,6 +627,7 @@ class McapLogWriter:
         if self._state == "aborted":
             raise RuntimeError(f"{self.path}: the log writer was aborted")
         try:
+            self._flush()
             if not self._channels:
                 self._register_all()
             metadata = summary_metadata(summary or {})
@@ -464,6 +660,7 @@ class McapLogWriter:
         """Drop the log: remove the temporary file; the final path is left untouched."""
         if self._state == "open":
             self._state = "aborted"
+        self._queue.clear()
         self._finalizer()
 
     def __enter__(self) -> McapLogWriter:
