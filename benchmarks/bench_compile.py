@@ -123,17 +123,17 @@ def task_files(names: Sequence[str] | None) -> list[Path]:
 
 
 class _Clock:
-    """A progress callback that timestamps the first and the last sample."""
+    """A progress callback (once a block) that timestamps the first and the last block."""
 
     def __init__(self) -> None:
         self.first = self.last = 0.0
-        self.total = 0
+        self.done_first = self.done_last = 0
 
     def __call__(self, done: int, total: int) -> None:
         now = time.perf_counter()
-        if done == 1:
-            self.first = now
-        self.last, self.total = now, total
+        if not self.done_first:
+            self.first, self.done_first = now, done
+        self.last, self.done_last = now, done
 
 
 def time_compile(path: Path, output: Path | None) -> dict[str, Any]:
@@ -142,7 +142,7 @@ def time_compile(path: Path, output: Path | None) -> dict[str, Any]:
     start = time.perf_counter()
     result = compile_task(path, output, progress=clock)
     total = time.perf_counter() - start
-    per_sample = (clock.last - clock.first) / max(result.samples - 1, 1)
+    per_sample = (clock.last - clock.first) / max(clock.done_last - clock.done_first, 1)
     out = {"samples": result.samples, "rate": result.rate, "seconds": total,
            "samples_per_second": result.samples / total,
            "setup_seconds": clock.first - start,

@@ -34,6 +34,7 @@ from hybridtask.cli import app
 from hybridtask.log import SUMMARY_METADATA, log_arrays, read_log
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotModel
+from hybridtask.run.blocks import BLOCK
 from hybridtask.run.reference import task_profiles
 from hybridtask.taskfile import load_task
 
@@ -324,18 +325,19 @@ def test_unwritable_output_folder_is_an_input_error(tmp_path: Path) -> None:
 
 
 class _Interrupt:
-    """A progress callback that raises ``exc`` at sample ``at`` (-1: the last one)."""
+    """A progress callback (called once a block of samples) that raises ``exc`` at its call
+    ``at`` (-1: at the last sample)."""
 
     def __init__(self, at: int, exc: type[BaseException]) -> None:
         self.at, self.exc, self.calls = at, exc, 0
 
     def __call__(self, done: int, total: int) -> None:
         self.calls += 1
-        if done == (total if self.at == -1 else self.at):
+        if (done == total) if self.at == -1 else self.calls == self.at:
             raise self.exc("interrupted by the test")
 
 
-@pytest.mark.parametrize("at", [1, 25, -1], ids=["first", "middle", "last"])
+@pytest.mark.parametrize("at", [1, 2, -1], ids=["first", "middle", "last"])
 @pytest.mark.parametrize("previous", [False, True], ids=["fresh", "previous"])
 def test_keyboard_interrupt_leaves_no_file(at: int, previous: bool, tmp_path: Path) -> None:
     out = tmp_path / "x.mcap"
@@ -345,7 +347,7 @@ def test_keyboard_interrupt_leaves_no_file(at: int, previous: bool, tmp_path: Pa
     with pytest.raises(KeyboardInterrupt):
         compiler.compile_task(DATA / "crank_short.yaml", out, rate=250, force=True,
                               progress=interrupt)
-    assert interrupt.calls == (251 if at == -1 else at)
+    assert interrupt.calls == (-(-251 // BLOCK) if at == -1 else at)
     assert os.listdir(tmp_path) == (["x.mcap"] if previous else [])
     if previous:
         assert out.read_bytes() == b"previous run"
@@ -356,7 +358,7 @@ def test_exception_mid_compile_leaves_the_previous_output(tmp_path: Path) -> Non
     out.write_bytes(b"previous run")
     with pytest.raises(RuntimeError, match="interrupted by the test"):
         compiler.compile_task(DATA / "crank_short.yaml", out, rate=250, force=True,
-                              progress=_Interrupt(100, RuntimeError))
+                              progress=_Interrupt(3, RuntimeError))
     assert os.listdir(tmp_path) == ["x.mcap"] and out.read_bytes() == b"previous run"
 
 

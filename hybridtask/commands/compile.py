@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
+from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output, raise_if_interrupted
 from hybridtask.run.blocks import (
@@ -53,6 +54,7 @@ __all__ = [
     "CompiledSample",
     "compile_samples",
     "compile_task",
+    "desired_names",
     "desired_values",
     "frames_of",
     "open_log",
@@ -146,15 +148,6 @@ class _EnergyAccount:
         return abs(robot) / max(self.abs_contact + self.abs_input, 1e-12), abs(env) / scale_env
 
 
-def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
-    """Every robot link, C, and Γ(s) as ``environment_contact``, in ``world``, for /tf."""
-    out = {name: (p, quat, "world") for name, p, quat in system.robot.link_poses(x.q)}
-    env = system.environment_pose(x.s)
-    out["environment_contact"] = (env.translation.tolist(),
-                                  pin.Quaternion(env.rotation).coeffs().tolist(), "world")
-    return out
-
-
 class _CompileRun:
     """What compile accumulates over the samples: checks, peaks, energy, the log."""
 
@@ -177,7 +170,8 @@ class _CompileRun:
         if self.energy is None:
             self.energy = _EnergyAccount(system, first.state)
         if self.writer is None and self.output is not None:
-            self.writer = _open_log(self.output, system, first)
+            self.writer = open_log(self.output, system, tuple(block.checks),
+                                   desired_names(system))
         u = np.abs(block.u)
         rows = np.argmax(u, axis=0)
         peaks = u[rows, np.arange(u.shape[1])]
@@ -193,8 +187,7 @@ class _CompileRun:
                     check.detail, block, context))
         self.energy.add_many(block.works())
         if self.writer is not None:
-            for sample in block.samples():
-                _write(self.writer, system, sample)
+            _write(self.writer, system, block)
         self.last = block.sample(len(block) - 1)
         self.samples += len(block)
 
@@ -279,10 +272,6 @@ def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def _open_log(output: Output, system: ContactSystem, first: CompiledSample) -> McapLogWriter:
-    return open_log(output, system, tuple(first.checks), tuple(_desired(system, first)))
-
-
 def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...],
              desired_names: tuple[str, ...]) -> McapLogWriter:
     """The MCAP writer for a system (§11 layout), the task file and URDF attached."""
@@ -292,6 +281,7 @@ def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...]
         coordinate_names=env_model.names,
         active_names=env_model.active_names, reaction_names=env_model.reaction_names,
         check_names=check_names, desired_names=desired_names,
+        frame_names=(*robot.link_names, "environment_contact"),
         attachments=[(task.path.name, "application/yaml", task.source.encode()),
                      (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
     return writer.__enter__()
@@ -304,29 +294,42 @@ def _force_scale(profiles: TaskProfiles) -> float:
     return max([1.0, *peaks])
 
 
-def _desired(system: ContactSystem, sample: CompiledSample) -> dict[str, float]:
-    return desired_values(system, sample.reference, sample.control.lambda_A)
+def desired_names(system: ContactSystem) -> tuple[str, ...]:
+    """The names of /task/desired: s and ṡ by coordinate, then λ_A and λ_R by component."""
+    env = system.environment
+    return (*(x for name in env.names for x in (name, f"{name}_dot")), *env.active_names,
+            *env.reaction_names)
 
 
 def desired_values(system: ContactSystem, ref: ReferenceSample, lambda_A: Array
                    ) -> dict[str, float]:
-    """The desired values logged on /task/desired: s, ṡ by name, commanded λ by name."""
-    env_model = system.environment
-    desired: dict[str, float] = {}
-    for i, name in enumerate(env_model.names):
-        desired[name] = float(ref.s[i])
-        desired[f"{name}_dot"] = float(ref.sdot[i])
-    for i, name in enumerate(env_model.active_names):
-        desired[name] = float(lambda_A[i])
-    for i, name in enumerate(env_model.reaction_names):
-        desired[name] = float(ref.lambda_R[i])
-    return desired
+    """The desired values logged on /task/desired at one sample, by name."""
+    row = np.concatenate((np.column_stack((ref.s, ref.sdot)).ravel(), lambda_A, ref.lambda_R))
+    return dict(zip(desired_names(system), row.tolist(), strict=True))
 
 
-def _write(writer: McapLogWriter, system: ContactSystem, sample: CompiledSample) -> None:
-    x, fd = sample.state, sample.dynamics
-    writer.write_sample(
-        sample.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=sample.control.u,
-        frames=frames_of(system, x), s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F,
-        lambda_A=fd.lambda_A, lambda_R=fd.lambda_R, desired=_desired(system, sample),
-        checks=sample.checks)
+def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
+    """Every robot link, C, and Γ(s) as ``environment_contact``, in ``world``, for /tf."""
+    out = {name: (p, quat, "world") for name, p, quat in system.robot.link_poses(x.q)}
+    env = system.environment_pose(x.s)
+    out["environment_contact"] = (env.translation.tolist(),
+                                  pin.Quaternion(env.rotation).coeffs().tolist(), "world")
+    return out
+
+
+def _write(writer: McapLogWriter, system: ContactSystem, block: CompiledBlock) -> None:
+    """A block of samples on every topic: the state, the torques, what they cause, the
+    desired values, the checks; /tf: every link, C and Γ(s) (``environment_contact``)."""
+    x, st, c, ref = block.start, block.step, block.control, block.reference
+    positions, quaternions = system.robot.link_poses_block(x["q"])
+    d = block.lambda_profile.shape[1]
+    desired = np.hstack((np.stack((ref.s, ref.sdot), axis=2).reshape(len(block), -1),
+                         c["lambda_A"], ref.lambda_R))
+    writer.write_block(
+        block.t, q=x["q"], qdot=x["qdot"], qddot=st["qddot"], u=block.u,
+        frame_positions=np.concatenate((positions, c["env_position"][:, None]), axis=1),
+        frame_quaternions=np.concatenate((quaternions, se3.quaternions(
+            c["env_rotation"])[:, None]), axis=1),
+        s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
+        lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:], desired=desired,
+        checks=np.column_stack(list(block.checks.values())))
