@@ -16,10 +16,11 @@ from typing import NamedTuple
 import numpy as np
 from coupled_oracle import coupled_terms
 from numpy.typing import NDArray
+from reference_oracle import solve_environment_mix
 
 from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
 from hybridtask.model.system import ContactSystem, SystemTerms
-from hybridtask.run.reference import ReferenceSample, solve_environment_mix
+from hybridtask.run.reference import ReferenceSample
 
 Array = NDArray[np.float64]
 OBJECTIVES = ("min_acceleration", "min_torque", "posture")

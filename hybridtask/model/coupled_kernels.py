@@ -22,7 +22,7 @@ from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotTerms
 
-__all__ = ["ControlKernelOutput", "CoupledKernels", "ForwardDynamics"]
+__all__ = ["ControlKernelOutput", "CoupledKernels", "ForwardDynamics", "environment_mix"]
 
 Array = NDArray[np.float64]
 
@@ -55,6 +55,35 @@ class ControlKernelOutput(NamedTuple):
 def _rows(x: ca.SX, rows: range) -> ca.SX:
     """The rows of a column (an explicit 0×1 when empty: CasADi's x[a:b] of a 1×1 is not)."""
     return ca.vertcat(*[x[i] for i in rows]) if len(rows) else ca.SX(0, 1)
+
+
+def environment_mix(T_D: ca.SX, Y_A: ca.SX, B_E: ca.SX, n_E: ca.SX,
+                    motion_mask: NDArray[np.bool_], sdd_D: ca.SX, lam_A: ca.SX
+                    ) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """(T_DᵀY_A) λ_A − B_E s̈_D = n_E (14b) solved for the d unknowns of the mix: known s̈_D
+    where ``motion_mask``, known λ_A elsewhere (docs/model.md#desired-trajectories).
+
+    Returns (λ_A, s̈_D, the d×d matrix [T_DᵀY_A (motion columns), −B_E (force columns)]).
+    """
+    d = int(motion_mask.size)
+    if d == 0:
+        return ca.SX(0, 1), ca.SX(0, 1), ca.SX(0, 0)
+    M = [int(i) for i in np.flatnonzero(motion_mask)]
+    Fm = [int(i) for i in np.flatnonzero(~motion_mask)]
+    A = ca.mtimes(T_D.T, Y_A)
+    lhs = ca.horzcat(*[A[:, i] for i in M], *[-B_E[:, i] for i in Fm])
+    rhs = n_E
+    for i in Fm:
+        rhs = rhs - A[:, i] * lam_A[i]
+    for i in M:
+        rhs = rhs + B_E[:, i] * sdd_D[i]
+    z = ca.solve(lhs, rhs)
+    lam, acc = ca.SX(lam_A), ca.SX(sdd_D)
+    for j, i in enumerate(M):
+        lam[i] = z[j]
+    for j, i in enumerate(Fm):
+        acc[i] = z[len(M) + j]
+    return lam, acc, lhs
 
 
 class _Kernel:
@@ -142,7 +171,8 @@ class CoupledKernels:
         w = ca.SX.sym("objective_inputs", self.objective.input_size(n))
         sdd_cmd = sdd_ref + gains[1] * (sd_ref - sd) + gains[0] * (s_ref - s)
         sdd_K = _rows(sdd_cmd, range(k))
-        lam_A, sdd_D = self._mix(T_D, Y_A, B_E, n_E, _rows(sdd_cmd, range(k, e)), lam_A_in)
+        lam_A, sdd_D, _ = environment_mix(T_D, Y_A, B_E, n_E, self.motion_mask,
+                                          _rows(sdd_cmd, range(k, e)), lam_A_in)
         sdd_cmd = ca.vertcat(sdd_K, sdd_D)
         F = ca.mtimes(Y_A, lam_A) + ca.mtimes(Y_R, lam_R_in)
         BinvJt, _, _, _, m, Q, _ = coupled(ca.SX(n, 0))
@@ -156,29 +186,6 @@ class CoupledKernels:
             "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, q, qdot,
                            w, p],
             [u_cf, A, rhs, W, u_ref, lam_A, lam_R_in, sdd_cmd, F, Q])
-
-    def _mix(self, T_D: ca.SX, Y_A: ca.SX, B_E: ca.SX, n_E: ca.SX, sdd_D: ca.SX,
-             lam_A: ca.SX) -> tuple[ca.SX, ca.SX]:
-        """(T_DᵀY_A) λ_A − B_E s̈_D = n_E solved for the d unknowns of the mix."""
-        d = int(self.motion_mask.size)
-        if d == 0:
-            return ca.SX(0, 1), ca.SX(0, 1)
-        M = [int(i) for i in np.flatnonzero(self.motion_mask)]
-        Fm = [int(i) for i in np.flatnonzero(~self.motion_mask)]
-        A = ca.mtimes(T_D.T, Y_A)
-        lhs = ca.horzcat(*[A[:, i] for i in M], *[-B_E[:, i] for i in Fm])
-        rhs = n_E
-        for i in Fm:
-            rhs = rhs - A[:, i] * lam_A[i]
-        for i in M:
-            rhs = rhs + B_E[:, i] * sdd_D[i]
-        z = ca.solve(lhs, rhs)
-        lam, acc = ca.SX(lam_A), ca.SX(sdd_D)
-        for j, i in enumerate(M):
-            lam[i] = z[j]
-        for j, i in enumerate(Fm):
-            acc[i] = z[len(M) + j]
-        return lam, acc
 
     def forward(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, u: ArrayLike
                 ) -> tuple[ForwardDynamics, Array]:

@@ -8,7 +8,6 @@ spline for motion (so acceleration exists), linear for forces.
 
 from __future__ import annotations
 
-import bisect
 import itertools
 import math
 from collections.abc import Mapping
@@ -44,24 +43,62 @@ class Profile:
 
     def at(self, t: float) -> ProfileSample:
         """Value, rate and acceleration at time ``t`` [s]."""
-        return self._sampler(min(max(t, 0.0), self.duration), t > self.duration)
+        value, rate, acceleration = self.values(np.array([t], dtype=float))[0]
+        return ProfileSample(float(value), float(rate), float(acceleration))
 
     def values(self, times: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(len(times), 3) array of value, rate, acceleration."""
-        return np.array([tuple(vars(self.at(float(t))).values()) for t in times])
+        """(len(times), 3) array of value, rate, acceleration at ``times`` [s] (vectorized)."""
+        t = np.asarray(times, dtype=float)
+        out = self._sampler(np.clip(t, 0.0, self.duration))
+        out[t > self.duration] = (self._sampler.final, 0.0, 0.0)
+        return out
 
 
 class _Sampler:
-    def __call__(self, t: float, after_end: bool) -> ProfileSample:  # pragma: no cover
+    final: float  # the value held after the end
+
+    def __call__(self, t: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+        """(len(t), 3) value, rate, acceleration at times ``t`` in [0, duration]."""
         raise NotImplementedError
 
 
 class _Constant(_Sampler):
     def __init__(self, value: float) -> None:
-        self.value = value
+        self.final = value
 
-    def __call__(self, t: float, after_end: bool) -> ProfileSample:
-        return ProfileSample(self.value, 0.0, 0.0)
+    def __call__(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.zeros((len(t), 3))
+        out[:, 0] = self.final
+        return out
+
+
+class _Jerk:
+    """One ruckig segment (1 DoF, no brake) as arrays: its 7 phases of constant jerk.
+
+    Evaluated as ruckig's ``Trajectory.at_time`` does (the same upper bound on the phases'
+    cumulative times and the same Horner form), bit for bit, without a call per time.
+    """
+
+    def __init__(self, traj: ruckig.Trajectory) -> None:
+        profile = traj.profiles[0][0]
+        assert profile.brake.duration == 0.0  # segments start at rest: never a brake phase
+        self.duration = float(traj.duration)
+        self.t_sum = np.cumsum(profile.t)  # ruckig's t_sum (a partial sum, in order)
+        self.p, self.v, self.a = (np.array(x, dtype=float) for x in (profile.p, profile.v,
+                                                                     profile.a))
+        self.j = np.append(np.array(profile.j, dtype=float), 0.0)  # after the end: no jerk
+
+    def __call__(self, tau: NDArray[np.float64]) -> NDArray[np.float64]:
+        t_sum = self.t_sum
+        i = np.searchsorted(t_sum, tau, side="right")
+        end = (tau >= self.duration) | (tau >= t_sum[-1])
+        i[end] = len(t_sum)
+        base = np.where(i > 0, t_sum[np.maximum(i - 1, 0)], 0.0)
+        base[end] = np.where(tau[end] >= self.duration, self.duration, t_sum[-1])
+        dt = tau - base
+        p, v, a, j = self.p[i], self.v[i], self.a[i], self.j[i]
+        return np.column_stack((p + dt * (v + dt * (a / 2 + dt * j / 6)),
+                                v + dt * (a + dt * j / 2), a + dt * j))
 
 
 class _Segments(_Sampler):
@@ -69,23 +106,24 @@ class _Segments(_Sampler):
 
     def __init__(self, starts: list[float], trajectories: list[ruckig.Trajectory],
                  final: float) -> None:
-        self.starts = list(starts)
-        self.trajectories = trajectories
+        self.starts = np.array(starts, dtype=float)
+        self.segments = [_Jerk(traj) for traj in trajectories]
         self.final = final
 
-    def __call__(self, t: float, after_end: bool) -> ProfileSample:
-        if after_end or not self.trajectories:
-            return ProfileSample(self.final, 0.0, 0.0)
-        i = max(bisect.bisect_right(self.starts, t) - 1, 0)
-        traj = self.trajectories[i]
-        tau = min(t - self.starts[i], traj.duration)
-        p, v, a = traj.at_time(tau)
-        return ProfileSample(float(p[0]), float(v[0]), float(a[0]))
+    def __call__(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = np.empty((len(t), 3))
+        which = np.maximum(np.searchsorted(self.starts, t, side="right") - 1, 0)
+        for i, segment in enumerate(self.segments):
+            sel = which == i
+            if sel.any():
+                out[sel] = segment(np.minimum(t[sel] - self.starts[i], segment.duration))
+        return out
 
 
 class _Table(_Sampler):
     def __init__(self, t: NDArray[np.float64], v: NDArray[np.float64], smooth: bool) -> None:
         self.t, self.v = t, v
+        self.final = float(v[-1])
         self.spline = None
         if smooth and len(t) > 2:
             from scipy.interpolate import (
@@ -94,15 +132,12 @@ class _Table(_Sampler):
 
             self.spline = CubicSpline(t, v)
 
-    def __call__(self, t: float, after_end: bool) -> ProfileSample:
-        if after_end:
-            return ProfileSample(float(self.v[-1]), 0.0, 0.0)
+    def __call__(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
         if self.spline is not None:
-            return ProfileSample(float(self.spline(t)), float(self.spline(t, 1)),
-                                 float(self.spline(t, 2)))
-        i = min(max(int(np.searchsorted(self.t, t, side="right")) - 1, 0), len(self.t) - 2)
+            return np.column_stack((self.spline(t), self.spline(t, 1), self.spline(t, 2)))
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.t) - 2)
         slope = (self.v[i + 1] - self.v[i]) / (self.t[i + 1] - self.t[i])
-        return ProfileSample(float(self.v[i] + slope * (t - self.t[i])), float(slope), 0.0)
+        return np.column_stack((self.v[i] + slope * (t - self.t[i]), slope, np.zeros(len(t))))
 
 
 def constant_profile(name: str, value: float) -> Profile:

@@ -12,27 +12,33 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
 
+import casadi as ca
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from hybridtask.errors import Location, SingularEnvironmentError, TaskFileError
 from hybridtask.limits import MAX_STEPS
-from hybridtask.model.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.coupled_kernels import environment_mix
+from hybridtask.model.environment import EnvironmentModel
+from hybridtask.model.robot_terms import compiled_functions
 from hybridtask.run.profiles import Profile, constant_profile, shape_profile
 from hybridtask.taskfile.spec import Task
 
 __all__ = [
     "MAX_STEPS",
+    "ReferenceBlock",
     "ReferenceSample",
     "TaskProfiles",
+    "reference_blocks",
     "reference_trajectory",
     "require_work",
     "retimed",
-    "solve_environment_mix",
     "task_profiles",
 ]
 
@@ -137,107 +143,262 @@ def require_work(profiles: TaskProfiles, substeps: int, max_steps: int,
                         "the limit with --max-steps (max_steps= in Python)")
 
 
-def solve_environment_mix(
-    env: EnvironmentTerms, k: int, motion_mask: NDArray[np.bool_], sddot_D: ArrayLike,
-    lambda_A: ArrayLike,
-) -> tuple[Array, Array]:
-    """Complete (λ_A, s̈_D) from (14b): known s̈_D where motion, known λ_A where force.
+class ReferenceBlock(NamedTuple):
+    """N consecutive samples of the desired trajectory: the fields of
+    :class:`ReferenceSample`, one sample a row."""
 
-    Solves (T_DᵀY_A) λ_A − B_E s̈_D = n_E for the d unknowns; returns (λ_A, s̈_D).
+    t: Array  # (N,) [s]
+    s: Array  # (N, e)
+    sdot: Array  # (N, e)
+    sddot: Array  # (N, e)
+    lambda_A: Array  # (N, d), NaN where not computed
+    lambda_R: Array  # (N, 6−e)
+    lambda_A_profile: Array  # (N, d), NaN where no force profile
+    sddot_hold: Array  # (N, e)
+
+    def sample(self, i: int) -> ReferenceSample:
+        """The block's ``i``-th sample (views of its rows)."""
+        return ReferenceSample(float(self.t[i]), self.s[i], self.sdot[i], self.sddot[i],
+                               self.lambda_A[i], self.lambda_R[i], self.lambda_A_profile[i],
+                               self.sddot_hold[i])
+
+
+class _Prescribed(NamedTuple):
+    """The profiles at M times: s, ṡ, s̈ of coordinates with a motion profile (0 elsewhere),
+    λ_A where a force profile is given (NaN elsewhere), λ_R."""
+
+    s: Array  # (M, e)
+    sdot: Array
+    sddot: Array
+    lambda_A: Array  # (M, d)
+    lambda_R: Array  # (M, 6−e)
+
+
+def _prescribed(profiles: TaskProfiles, env: EnvironmentModel, times: Array) -> _Prescribed:
+    m = len(times)
+    motion = np.zeros((3, m, env.e))
+    for i, name in enumerate(env.names):
+        if name in profiles.motion:
+            motion[:, :, i] = profiles.motion[name].values(times).T
+    lam_A = np.full((m, env.d), np.nan)
+    for i, name in enumerate(env.active_names):
+        if name in profiles.force:
+            lam_A[:, i] = profiles.force[name].values(times)[:, 0]
+    lam_R = np.zeros((m, len(env.reaction_names)))
+    for i, name in enumerate(env.reaction_names):
+        lam_R[:, i] = profiles.force[name].values(times)[:, 0]
+    return _Prescribed(motion[0], motion[1], motion[2], lam_A, lam_R)
+
+
+class _Stages(NamedTuple):
+    """What the compiled block returns at each of N samples and each of its S evaluations
+    of (14b) (S = 1, or the 4 stages of RK4): the state and the mix there."""
+
+    s: Array  # (N, S, e)
+    sdot: Array  # (N, S, e)
+    lambda_A: Array  # (N, S, d)
+    sddot_D: Array  # (N, S, d)
+    lhs: Array  # (N, S, d, d), the matrix of the mix
+    non_finite: Array  # (N, S), how many environment terms are NaN or inf
+
+
+class _BlockKernel:
+    """The desired trajectory's environment part over a block of N samples, compiled.
+
+    One CasADi function evaluates the environment's terms and the mix (14b)
+    (:func:`~hybridtask.model.coupled_kernels.environment_mix`, the law's) at every sample;
+    with force-driven coordinates it also integrates them by RK4 (``mapaccum``) from the
+    block's first state. h and the environment's parameters p are inputs: a task that
+    differs in its numbers runs the same code.
     """
-    lam = np.array(lambda_A, dtype=float)
-    acc = np.array(sddot_D, dtype=float)
-    d = len(motion_mask)
-    if d == 0:
-        return lam, acc
-    A = env.T[:, k:].T @ env.Y_A
-    M, F = motion_mask, ~motion_mask
-    lhs = np.column_stack((A[:, M], -env.B_E[:, F]))
-    rhs = env.n_E - A[:, F] @ lam[F] + env.B_E[:, M] @ acc[M]
-    sv = np.linalg.svd(lhs, compute_uv=False)
-    if not sv[-1] > 1e-12 * max(sv[0], 1e-300):
-        raise SingularEnvironmentError(
-            f"[T_DᵀY_A (motion columns), −B_E (force columns)] is singular (σ = "
-            f"{np.array2string(sv, precision=3)}): the active directions do no work on s_D "
-            "(T_DᵀY_A singular) or B_E is not positive definite")
-    z = np.linalg.solve(lhs, rhs)
-    n_m = int(M.sum())
-    lam[M] = z[:n_m]
-    acc[F] = z[n_m:]
-    return lam, acc
+
+    def __init__(self, env: EnvironmentModel, motion_mask: NDArray[np.bool_], n: int) -> None:
+        e, k, d = env.e, env.k, env.d
+        self.e, self.d, self.n = e, d, n
+        self.free = np.flatnonzero(np.concatenate((np.zeros(k, dtype=bool), ~motion_mask)))
+        f = len(self.free)
+        self.stages = 4 if f else 1
+        sym = env.symbolic_terms()
+        s, sd, p = env.s_symbol, env.sdot_symbol, env.p_symbol
+        sdd_D, lam_in = ca.SX.sym("sddot_D", d), ca.SX.sym("lambda_A", d)
+        T_D = sym.T[:, k:] if d else ca.SX(6, 0)
+        lam, acc, lhs = environment_mix(T_D, sym.Y_A, sym.B_E, sym.n_E, motion_mask, sdd_D,
+                                        lam_in)
+        terms = [ca.vec(x) for x in sym[:8] if x.numel()]  # every field of EnvironmentTerms
+        size = sum(int(x.numel()) for x in terms)
+        non_finite = size - ca.sum1(ca.fabs(ca.vertcat(*terms)) < ca.inf)
+        mix = ca.Function("reference_mix", [s, sd, sdd_D, lam_in, p],
+                          [ca.vertcat(s, sd, lam, acc, ca.vec(lhs), non_finite)])
+        per = 2 * e + 2 * d  # prescribed s, ṡ, s̈_D, λ_A at one time
+        h = ca.SX.sym("h")
+        if f:
+            x, u = ca.SX.sym("x", 2 * f), ca.SX.sym("u", 3 * per)
+            force_rows = [j for j in range(d) if not motion_mask[j]]
+
+            def stage(j: int, xs: ca.SX, xv: ca.SX) -> tuple[ca.SX, ca.SX]:
+                """(14b) at the j-th time (t, t + h/2, t + h) with s_free = xs, ṡ_free = xv."""
+                v = u[j * per:(j + 1) * per]
+                ss, ssd = ca.SX(v[:e]), ca.SX(v[e:2 * e])
+                for i, c in enumerate(self.free):
+                    ss[int(c)], ssd[int(c)] = xs[i], xv[i]
+                out = mix(ss, ssd, v[2 * e:2 * e + d], v[2 * e + d:], p)
+                a = out[2 * e + d:2 * e + 2 * d]
+                return out, ca.vertcat(*[a[i] for i in force_rows])
+
+            x0, v0 = x[:f], x[f:]
+            o1, a1 = stage(0, x0, v0)
+            o2, a2 = stage(1, x0 + h / 2 * v0, v0 + h / 2 * a1)
+            v2 = v0 + h / 2 * a1
+            o3, a3 = stage(1, x0 + h / 2 * v2, v0 + h / 2 * a2)
+            v3 = v0 + h / 2 * a2
+            v4 = v0 + h * a3
+            o4, a4 = stage(2, x0 + h * v3, v4)
+            x_new = ca.vertcat(x0 + h / 6 * (v0 + 2 * v2 + 2 * v3 + v4),
+                               v0 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
+            step = ca.Function("reference_rk4", [x, u, h, p], [x_new, ca.vertcat(o1, o2, o3, o4)])
+            X0, U = ca.MX.sym("x0", 2 * f), ca.MX.sym("u", 3 * per, n)
+            H, P = ca.MX.sym("h"), ca.MX.sym("p", int(p.numel()))
+            X, Y = step.mapaccum("reference_rk4_block", n)(X0, U, ca.repmat(H, 1, n),
+                                                          ca.repmat(P, 1, n))
+            inputs = [X0, ca.vec(U), H, P]
+            outputs = [ca.vec(X), ca.vec(Y)]
+        else:
+            U, P = ca.MX.sym("u", per, n), ca.MX.sym("p", int(p.numel()))
+            Y = mix.map(n)(U[:e, :], U[e:2 * e, :], U[2 * e:2 * e + d, :], U[2 * e + d:, :],
+                           ca.repmat(P, 1, n))
+            inputs, outputs = [ca.vec(U), P], [ca.vec(Y)]
+        fn = ca.Function(f"reference_block_{'rk4' if f else 'mix'}", [ca.vertcat(*inputs)],
+                         [ca.densify(ca.vertcat(*outputs))])
+        self._call = BufferedFunction(compiled_functions([fn])[0])
+        self._rows = 2 * e + 2 * d + d * d + 1  # one evaluation of the mix
+
+    def __call__(self, x0: Array, at: list[_Prescribed], h: float, p: Array
+                 ) -> tuple[Array, _Stages]:
+        """The state after each sample (N, 2f) and every stage's evaluation.
+
+        ``at``: the profiles at t (and, with RK4, t + h/2 and t + h), N times each.
+        """
+        e, d, n, f = self.e, self.d, self.n, len(self.free)
+        u = np.concatenate([np.column_stack((a.s, a.sdot, a.sddot[:, e - d:],
+                                             np.nan_to_num(a.lambda_A))) for a in at], axis=1)
+        u = u.T  # one sample a column (the function reads its input column-major)
+        res = self._call(x0, u, [h], p) if f else self._call(u, p)
+        X = res[:n * 2 * f].reshape((n, 2 * f))
+        Y = res[n * 2 * f:].reshape((n, self.stages, self._rows))
+        cuts = np.cumsum([e, e, d, d, d * d])
+        s, sd, lam, acc, lhs, bad = np.split(Y, cuts, axis=2)
+        lhs = lhs.reshape((n, self.stages, d, d)).swapaxes(2, 3)  # each matrix column-major
+        return X, _Stages(s, sd, lam, acc, lhs, bad[:, :, 0])
+
+
+_KERNELS: weakref.WeakKeyDictionary[EnvironmentModel, dict[tuple[bytes, int], _BlockKernel]] = (
+    weakref.WeakKeyDictionary())
+
+
+def _kernel(env: EnvironmentModel, motion_mask: NDArray[np.bool_], n: int) -> _BlockKernel:
+    """The compiled block of ``env`` (built once per mode mix and block size)."""
+    built = _KERNELS.setdefault(env, {})
+    key = (motion_mask.tobytes(), n)
+    if key not in built:
+        built[key] = _BlockKernel(env, motion_mask, n)
+    return built[key]
+
+
+def _singular_values(lhs: Array) -> Array:
+    """The singular values of each d×d matrix of (…, d, d), descending (|x| for d = 1)."""
+    if lhs.shape[-1] == 1:
+        return np.abs(lhs[..., 0])
+    return np.asarray(np.linalg.svd(lhs, compute_uv=False), dtype=float)
+
+
+def _first_failure(stages: _Stages, valid: int) -> tuple[int, int] | None:
+    """(sample, stage) of the first evaluation, in the order of evaluation, where the
+    environment's terms are not finite or the mix (14b) is singular; None if none."""
+    bad = stages.non_finite[:valid] > 0
+    if stages.lhs.shape[-1]:
+        ok = ~bad
+        sv = _singular_values(stages.lhs[:valid][ok])
+        bad[ok] = ~(sv[:, -1] > 1e-12 * np.maximum(sv[:, 0], 1e-300))
+    where = np.flatnonzero(bad.ravel())
+    if not where.size:
+        return None
+    return divmod(int(where[0]), bad.shape[1])
+
+
+def _raise_failure(env: EnvironmentModel, stages: _Stages, i: int, j: int, t: float) -> None:
+    """The error of evaluation (i, j): the expression that is NaN/inf (from
+    :meth:`EnvironmentModel.terms` there) or the singular mix, at time ``t`` [s]."""
+    s, sd = stages.s[i, j], stages.sdot[i, j]
+    env.terms(s, sd)  # raises NonFiniteError, blamed on the expression, if a term is not finite
+    sv = _singular_values(stages.lhs[i, j][None])[0] if stages.non_finite[i, j] == 0 else None
+    if sv is None or not np.all(np.isfinite(sv)):
+        raise SingularEnvironmentError("the environment's terms are not finite at "
+                                       f"{env.state_text(s, sd)}", t)
+    raise SingularEnvironmentError(
+        f"[T_DᵀY_A (motion columns), −B_E (force columns)] is singular (σ = "
+        f"{np.array2string(sv, precision=3)}): the active directions do no work on s_D "
+        "(T_DᵀY_A singular) or B_E is not positive definite", t)
+
+
+def reference_blocks(
+    profiles: TaskProfiles, env: EnvironmentModel, *, rate: float | None = None,
+    forces: bool = True, block: int = 256,
+) -> Iterator[ReferenceBlock]:
+    """The desired trajectory, ``block`` samples at a time (the last block shorter).
+
+    Force-driven s_D are integrated by RK4 at the task rate (compiled, a block per call).
+    With ``forces=False`` and no force-driven coordinate, λ_A of motion-driven coordinates
+    (36) is not computed (NaN): the environment is then not evaluated at all. A singular
+    mix or a non-finite term stops the blocks after the last sample evaluated before it
+    (SingularEnvironmentError with its time, or NonFiniteError).
+    """
+    rate = profiles.rate if rate is None else rate
+    h = 1.0 / rate
+    n = round(profiles.duration * rate) + 1
+    k = env.k
+    M = profiles.motion_mask
+    free = np.concatenate((np.zeros(k, dtype=bool), ~M))  # force-driven coordinates in s
+    evaluate = forces or bool(free.any())
+    kernel = _kernel(env, M, block) if evaluate else None
+    x = np.concatenate((env.s0[free], env.sdot0[free]))
+    # With the torque held over [t, t + h] (zero-order hold), the acceleration to command is
+    # the interval's mean (ṡ(t + h) − ṡ(t)) / h, not s̈(t): commanding s̈(t) lags by h/2 and
+    # costs a tracking error ~ jerk·h / (2 kp).
+    for start in range(0, n, block):
+        valid = min(block, n - start)
+        t = np.arange(start, start + (block if evaluate else valid), dtype=float) * h
+        rk4 = bool(free.any())
+        offsets = (0.0, h / 2, h) if rk4 else (0.0, h)
+        at = _prescribed(profiles, env, np.concatenate([t + o for o in offsets]))
+        parts = [_Prescribed(*(a[i * len(t):(i + 1) * len(t)] for a in at))
+                 for i in range(len(offsets))]
+        now, end = parts[0], parts[-1]
+        s, sd, acc = now.s.copy(), now.sdot.copy(), now.sddot.copy()
+        lam = np.full((len(t), env.d), np.nan)
+        failure = None
+        if kernel is not None:
+            X, stages = kernel(x, parts[:3] if rk4 else parts[:1], h, env.p_values)
+            failure = _first_failure(stages, valid)
+            s, sd = stages.s[:, 0], stages.sdot[:, 0]
+            lam = stages.lambda_A[:, 0]
+            acc[:, k:] = stages.sddot_D[:, 0]
+            if rk4:
+                x = X[valid - 1]
+        hold = np.where(free, acc, (end.sdot - sd) / h)
+        keep = valid if failure is None else failure[0] + (failure[1] > 0)
+        if keep:
+            yield ReferenceBlock(t[:keep], s[:keep], sd[:keep], acc[:keep], lam[:keep],
+                                 now.lambda_R[:keep], now.lambda_A[:keep], hold[:keep])
+        if failure is not None:
+            i, j = failure
+            _raise_failure(env, stages, i, j, float(t[i] + (0.0, h / 2, h / 2, h)[j]))
 
 
 def reference_trajectory(
     profiles: TaskProfiles, env: EnvironmentModel, *, rate: float | None = None,
     forces: bool = True,
 ) -> Iterator[ReferenceSample]:
-    """The desired trajectory at every sample; force-driven s_D integrated by RK4.
-
-    With ``forces=False`` and no force-driven coordinate, λ_A of motion-driven coordinates
-    (36) is not computed (NaN): the environment is then not evaluated at all.
-    """
-    rate = profiles.rate if rate is None else rate
-    h = 1.0 / rate
-    n = round(profiles.duration * rate) + 1
-    k, _d = env.k, env.d
-    M = profiles.motion_mask
-    free = np.concatenate((np.zeros(k, dtype=bool), ~M))  # force-driven coordinates in s
-    s = env.s0.copy()
-    sd = env.sdot0.copy()
-
-    evaluate = forces or bool(free.any())
-    motion_names = [(i, profiles.motion[name]) for i, name in enumerate(env.names)
-                    if name in profiles.motion]
-
-    def prescribed(t: float) -> tuple[Array, Array, Array, Array, Array]:
-        ps, pv, pa = np.zeros(env.e), np.zeros(env.e), np.zeros(env.e)
-        for i, profile in motion_names:
-            x = profile.at(t)
-            ps[i], pv[i], pa[i] = x.value, x.rate, x.acceleration
-        lam_A = np.array([profiles.force[a].at(t).value if a in profiles.force else np.nan
-                          for a in env.active_names])
-        lam_R = np.array([profiles.force[r].at(t).value for r in env.reaction_names])
-        return ps, pv, pa, lam_A, lam_R
-
-    def velocities(t: float) -> Array:
-        v = np.zeros(env.e)
-        for i, profile in motion_names:
-            v[i] = profile.at(t).rate
-        return v
-
-    def accelerations(t: float, s_free: Array, sd_free: Array) -> tuple[Array, ...]:
-        ps, pv, pa, lam_A, lam_R = prescribed(t)
-        ss, ssd = ps.copy(), pv.copy()
-        ss[free], ssd[free] = s_free, sd_free
-        if not evaluate:
-            return ss, ssd, pa, np.full(env.d, np.nan), lam_R, lam_A
-        terms = env.terms(ss, ssd)
-        lam, acc_D = solve_environment_mix(terms, k, M, pa[k:], np.nan_to_num(lam_A))
-        acc = pa.copy()
-        acc[k:] = acc_D
-        return ss, ssd, acc, lam, lam_R, lam_A
-
-    # With the torque held over [t, t + h] (zero-order hold), the acceleration to command is
-    # the interval's mean (ṡ(t + h) − ṡ(t)) / h, not s̈(t): commanding s̈(t) lags by h/2 and
-    # costs a tracking error ~ jerk·h / (2 kp).
-    for i in range(n):
-        t = i * h
-        try:
-            ss, ssd, acc, lam, lam_R, lam_A = accelerations(t, s[free], sd[free])
-        except SingularEnvironmentError as e:
-            raise SingularEnvironmentError(e.detail, t) from None
-        s, sd = ss, ssd
-        hold = acc.copy()
-        hold[~free] = (velocities(t + h)[~free] - ssd[~free]) / h
-        yield ReferenceSample(t, s.copy(), sd.copy(), acc, lam, lam_R, lam_A, hold)
-        if free.any():  # RK4 on the force-driven coordinates
-            x0, v0 = s[free], sd[free]
-            a1 = acc[free]
-            a2 = accelerations(t + h / 2, x0 + h / 2 * v0, v0 + h / 2 * a1)[2][free]
-            v2 = v0 + h / 2 * a1
-            a3 = accelerations(t + h / 2, x0 + h / 2 * v2, v0 + h / 2 * a2)[2][free]
-            v3 = v0 + h / 2 * a2
-            v4 = v0 + h * a3
-            a4 = accelerations(t + h, x0 + h * v3, v4)[2][free]
-            s[free] = x0 + h / 6 * (v0 + 2 * v2 + 2 * v3 + v4)
-            sd[free] = v0 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    """The desired trajectory at every sample: :func:`reference_blocks`, a sample at a time."""
+    for chunk in reference_blocks(profiles, env, rate=rate, forces=forces):
+        for i in range(len(chunk.t)):
+            yield chunk.sample(i)
