@@ -6,6 +6,10 @@ s_D profile) or by force (the profile of its active component λ_A,i); the envir
 dynamics (14b), T_DᵀY_A λ_A − B_E s̈_D = n_E, gives the d quantities left (35)–(36), so the
 whole desired trajectory follows from the environment alone: force-driven coordinates are
 integrated (RK4 at the task rate).
+
+:func:`reference_blocks` computes it a block of samples at a time: the profiles on arrays,
+the environment's terms, the mix (14b) and the RK4 in one compiled function per block;
+:func:`reference_trajectory` hands it out a sample at a time.
 """
 
 from __future__ import annotations
@@ -175,6 +179,7 @@ class _Prescribed(NamedTuple):
 
 
 def _prescribed(profiles: TaskProfiles, env: EnvironmentModel, times: Array) -> _Prescribed:
+    """Every profile of the task at ``times`` [s]."""
     m = len(times)
     motion = np.zeros((3, m, env.e))
     for i, name in enumerate(env.names):
@@ -400,5 +405,5 @@ def reference_trajectory(
 ) -> Iterator[ReferenceSample]:
     """The desired trajectory at every sample: :func:`reference_blocks`, a sample at a time."""
     for chunk in reference_blocks(profiles, env, rate=rate, forces=forces):
-        for i in range(len(chunk.t)):
-            yield chunk.sample(i)
+        # as chunk.sample(i) for each i, with the rows taken by zip (in C)
+        yield from map(ReferenceSample._make, zip(chunk.t.tolist(), *chunk[1:], strict=True))
