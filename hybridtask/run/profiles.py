@@ -50,7 +50,9 @@ class Profile:
         """(len(times), 3) array of value, rate, acceleration at ``times`` [s] (vectorized)."""
         t = np.asarray(times, dtype=float)
         out = self._sampler(np.clip(t, 0.0, self.duration))
-        out[t > self.duration] = (self._sampler.final, 0.0, 0.0)
+        after = t > self.duration
+        if after.any() and not isinstance(self._sampler, _Constant):  # a constant: the same
+            out[after] = (self._sampler.final, 0.0, 0.0)
         return out
 
 
@@ -83,19 +85,21 @@ class _Jerk:
         profile = traj.profiles[0][0]
         assert profile.brake.duration == 0.0  # segments start at rest: never a brake phase
         self.duration = float(traj.duration)
-        self.t_sum = np.cumsum(profile.t)  # ruckig's t_sum (a partial sum, in order)
+        t_sum = np.cumsum(profile.t)  # ruckig's t_sum (a partial sum, in order)
+        self.t_sum = t_sum
+        self.base = np.concatenate(([0.0], t_sum))  # where phase i starts; 7: after the end
         self.p, self.v, self.a = (np.array(x, dtype=float) for x in (profile.p, profile.v,
                                                                      profile.a))
         self.j = np.append(np.array(profile.j, dtype=float), 0.0)  # after the end: no jerk
 
     def __call__(self, tau: NDArray[np.float64]) -> NDArray[np.float64]:
-        t_sum = self.t_sum
-        i = np.searchsorted(t_sum, tau, side="right")
-        end = (tau >= self.duration) | (tau >= t_sum[-1])
-        i[end] = len(t_sum)
-        base = np.where(i > 0, t_sum[np.maximum(i - 1, 0)], 0.0)
-        base[end] = np.where(tau[end] >= self.duration, self.duration, t_sum[-1])
-        dt = tau - base
+        """At ``tau`` in [0, duration] [s]: ruckig's upper bound, then (at the end) its
+        "keep constant acceleration" from the last phase's end state."""
+        i = np.searchsorted(self.t_sum, tau, side="right")
+        dt = tau - self.base[i]
+        end = tau >= self.duration
+        if end.any():
+            i[end], dt[end] = len(self.t_sum), tau[end] - self.duration
         p, v, a, j = self.p[i], self.v[i], self.a[i], self.j[i]
         return np.column_stack((p + dt * (v + dt * (a / 2 + dt * j / 6)),
                                 v + dt * (a + dt * j / 2), a + dt * j))
@@ -111,6 +115,8 @@ class _Segments(_Sampler):
         self.final = final
 
     def __call__(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        if len(self.segments) == 1:
+            return self.segments[0](np.minimum(t - self.starts[0], self.segments[0].duration))
         out = np.empty((len(t), 3))
         which = np.maximum(np.searchsorted(self.starts, t, side="right") - 1, 0)
         for i, segment in enumerate(self.segments):
