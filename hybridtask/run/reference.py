@@ -261,33 +261,36 @@ class _BlockKernel:
             x_new = ca.vertcat(x0 + h / 6 * (v0 + 2 * v2 + 2 * v3 + v4),
                                v0 + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4))
             step = ca.Function("reference_rk4", [x, u, h, p], [x_new, ca.vertcat(o1, o2, o3, o4)])
-            X0, U = ca.MX.sym("x0", 2 * f), ca.MX.sym("u", 3 * per, n)
-            H, P = ca.MX.sym("h"), ca.MX.sym("p", int(p.numel()))
+        # The profiles as _prescribed gives them, one time a row: at t, t + h/2, t + h (RK4)
+        # or t, t + h (the mix at t only), n rows each.
+        m = (3 if f else 2) * n
+        X0, H, P = ca.MX.sym("x0", 2 * f), ca.MX.sym("h"), ca.MX.sym("p", int(p.numel()))
+        given = [ca.MX.sym(name, m, size) for name, size in (("s", e), ("sdot", e),
+                                                              ("sddot_D", d), ("lambda_A", d))]
+        U = ca.vertcat(*[ca.vertcat(*[g[j * n:(j + 1) * n, :].T for g in given])
+                         for j in range(3 if f else 1)])  # one sample a column
+        if f:
             X, Y = step.mapaccum("reference_rk4_block", n)(X0, U, ca.repmat(H, 1, n),
                                                           ca.repmat(P, 1, n))
-            inputs = [X0, ca.vec(U), H, P]
             outputs = [ca.vec(X), ca.vec(Y)]
         else:
-            U, P = ca.MX.sym("u", per, n), ca.MX.sym("p", int(p.numel()))
             Y = mix.map(n)(U[:e, :], U[e:2 * e, :], U[2 * e:2 * e + d, :], U[2 * e + d:, :],
                            ca.repmat(P, 1, n))
-            inputs, outputs = [ca.vec(U), P], [ca.vec(Y)]
+            outputs = [ca.vec(Y)]
+        inputs = [X0, *[ca.vec(g) for g in given], H, P]
         fn = ca.Function(f"reference_block_{'rk4' if f else 'mix'}", [ca.vertcat(*inputs)],
                          [ca.densify(ca.vertcat(*outputs))])
         self._call = BufferedFunction(compiled_functions([fn])[0])
         self._rows = 2 * e + 2 * d + d * d + 1  # one evaluation of the mix
 
-    def __call__(self, x0: Array, at: list[_Prescribed], h: float, p: Array
-                 ) -> tuple[Array, _Stages]:
+    def __call__(self, x0: Array, at: _Prescribed, h: float, p: Array) -> tuple[Array, _Stages]:
         """The state after each sample (N, 2f) and every stage's evaluation.
 
-        ``at``: the profiles at t (and, with RK4, t + h/2 and t + h), N times each.
+        ``at``: the profiles at t, t + h/2 (with RK4 only) and t + h, N times each.
         """
         e, d, n, f = self.e, self.d, self.n, len(self.free)
-        u = np.concatenate([np.column_stack((a.s, a.sdot, a.sddot[:, e - d:],
-                                             np.nan_to_num(a.lambda_A))) for a in at], axis=1)
-        u = u.T  # one sample a column (the function reads its input column-major)
-        res = self._call(x0, u, [h], p) if f else self._call(u, p)
+        res = self._call(x0, at.s, at.sdot, at.sddot[:, e - d:], np.nan_to_num(at.lambda_A),
+                         (h,), p)
         X = res[:n * 2 * f].reshape((n, 2 * f))
         Y = res[n * 2 * f:].reshape((n, self.stages, self._rows))
         cuts = np.cumsum([e, e, d, d, d * d])
@@ -363,33 +366,31 @@ def reference_blocks(
     k = env.k
     M = profiles.motion_mask
     free = np.concatenate((np.zeros(k, dtype=bool), ~M))  # force-driven coordinates in s
-    evaluate = forces or bool(free.any())
-    kernel = _kernel(env, M, block) if evaluate else None
+    rk4 = bool(free.any())
+    kernel = _kernel(env, M, block) if forces or rk4 else None
+    offsets = (0.0, h / 2, h) if rk4 else (0.0, h)  # the profiles' times in a sample
     x = np.concatenate((env.s0[free], env.sdot0[free]))
     # With the torque held over [t, t + h] (zero-order hold), the acceleration to command is
     # the interval's mean (ṡ(t + h) − ṡ(t)) / h, not s̈(t): commanding s̈(t) lags by h/2 and
     # costs a tracking error ~ jerk·h / (2 kp).
     for start in range(0, n, block):
         valid = min(block, n - start)
-        t = np.arange(start, start + (block if evaluate else valid), dtype=float) * h
-        rk4 = bool(free.any())
-        offsets = (0.0, h / 2, h) if rk4 else (0.0, h)
+        m = valid if kernel is None else block  # the compiled block takes `block` samples
+        t = np.arange(start, start + m, dtype=float) * h
         at = _prescribed(profiles, env, np.concatenate([t + o for o in offsets]))
-        parts = [_Prescribed(*(a[i * len(t):(i + 1) * len(t)] for a in at))
-                 for i in range(len(offsets))]
-        now, end = parts[0], parts[-1]
-        s, sd, acc = now.s.copy(), now.sdot.copy(), now.sddot.copy()
-        lam = np.full((len(t), env.d), np.nan)
-        failure = None
-        if kernel is not None:
-            X, stages = kernel(x, parts[:3] if rk4 else parts[:1], h, env.p_values)
+        now = _Prescribed(*(a[:m] for a in at))
+        acc = now.sddot.copy()
+        if kernel is None:
+            s, sd, lam, failure = now.s, now.sdot, np.full((m, env.d), np.nan), None
+        else:
+            X, stages = kernel(x, at, h, env.p_values)
             failure = _first_failure(stages, valid)
             s, sd = stages.s[:, 0], stages.sdot[:, 0]
             lam = stages.lambda_A[:, 0]
             acc[:, k:] = stages.sddot_D[:, 0]
             if rk4:
                 x = X[valid - 1]
-        hold = np.where(free, acc, (end.sdot - sd) / h)
+        hold = np.where(free, acc, (at.sdot[-m:] - sd) / h)
         keep = valid if failure is None else failure[0] + (failure[1] > 0)
         if keep:
             yield ReferenceBlock(t[:keep], s[:keep], sd[:keep], acc[:keep], lam[:keep],
