@@ -12,7 +12,7 @@ import ruckig
 from conftest import BUILTIN_TASKS, TASKS, load_builtin
 from helpers import with_parameters
 
-from hybridtask.errors import SingularEnvironmentError
+from hybridtask.errors import NonFiniteError, SingularEnvironmentError
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.run import reference
 from hybridtask.run.profiles import _Jerk, _Table
@@ -184,3 +184,23 @@ def test_tables_on_arrays_equal_one_time_at_a_time(smooth: bool) -> None:
             slope = (v[i + 1] - v[i]) / (t[i + 1] - t[i])
             expected = [v[i] + slope * (x - t[i]), slope, 0.0]
         np.testing.assert_array_equal(row, np.array(expected, dtype=float))
+
+
+def test_a_term_not_finite_is_blamed_as_before(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """∂P_E/∂s_D is NaN once the drawer opens past 5 cm: the same NonFiniteError, after the
+    same samples, as the per-sample implementation."""
+    task = _variant(tmp_path, "drawer_friction",
+                    ('kinetic: "0.5*m_d*s_D_dot^2"',
+                     'kinetic: "0.5*m_d*s_D_dot^2"\n    potential: "1e-9*sqrt(0.05 - s_D)"'))
+    env, profiles = _setup(task)
+    results = []
+    for run in (reference_trajectory, reference_oracle.reference_trajectory):
+        samples = []
+        with pytest.raises(NonFiniteError) as info:
+            for x in run(profiles, env):
+                samples.append(x)
+        results.append((samples, info.value))
+    (got, error), (expected, oracle_error) = results
+    _assert_same(got, expected)
+    assert 1 < len(got) < profiles.samples
+    assert str(error) == str(oracle_error) and "sqrt(0.05 - s_D)" in str(error)
