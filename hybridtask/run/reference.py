@@ -299,6 +299,9 @@ class _BlockKernel:
         return X, _Stages(s, sd, lam, acc, lhs, bad[:, :, 0])
 
 
+#: samples the reference computes at a time, at least (see :func:`reference_blocks`)
+CHUNK = 256
+
 _KERNELS: weakref.WeakKeyDictionary[EnvironmentModel, dict[tuple[bytes, int], _BlockKernel]] = (
     weakref.WeakKeyDictionary())
 
@@ -354,7 +357,8 @@ def reference_blocks(
 ) -> Iterator[ReferenceBlock]:
     """The desired trajectory, ``block`` samples at a time (the last block shorter).
 
-    Force-driven s_D are integrated by RK4 at the task rate (compiled, a block per call).
+    Force-driven s_D are integrated by RK4 at the task rate (compiled: one call computes
+    :data:`CHUNK` samples or more, handed out ``block`` at a time).
     With ``forces=False`` and no force-driven coordinate, λ_A of motion-driven coordinates
     (36) is not computed (NaN): the environment is then not evaluated at all. A singular
     mix or a non-finite term stops the blocks after the last sample evaluated before it
@@ -367,15 +371,18 @@ def reference_blocks(
     M = profiles.motion_mask
     free = np.concatenate((np.zeros(k, dtype=bool), ~M))  # force-driven coordinates in s
     rk4 = bool(free.any())
-    kernel = _kernel(env, M, block) if forces or rk4 else None
+    # computed CHUNK samples or more at a time (a multiple of block): the per-call costs of
+    # the profiles and of the compiled function are small against the samples'
+    chunk = block * -(-CHUNK // block)
+    kernel = _kernel(env, M, chunk) if forces or rk4 else None
     offsets = (0.0, h / 2, h) if rk4 else (0.0, h)  # the profiles' times in a sample
     x = np.concatenate((env.s0[free], env.sdot0[free]))
     # With the torque held over [t, t + h] (zero-order hold), the acceleration to command is
     # the interval's mean (ṡ(t + h) − ṡ(t)) / h, not s̈(t): commanding s̈(t) lags by h/2 and
     # costs a tracking error ~ jerk·h / (2 kp).
-    for start in range(0, n, block):
-        valid = min(block, n - start)
-        m = valid if kernel is None else block  # the compiled block takes `block` samples
+    for start in range(0, n, chunk):
+        valid = min(chunk, n - start)
+        m = valid if kernel is None else chunk  # the compiled function takes `chunk` samples
         t = np.arange(start, start + m, dtype=float) * h
         at = _prescribed(profiles, env, np.concatenate([t + o for o in offsets]))
         now = _Prescribed(*(a[:m] for a in at))
@@ -392,9 +399,9 @@ def reference_blocks(
                 x = X[valid - 1]
         hold = np.where(free, acc, (at.sdot[-m:] - sd) / h)
         keep = valid if failure is None else failure[0] + (failure[1] > 0)
-        if keep:
-            yield ReferenceBlock(t[:keep], s[:keep], sd[:keep], acc[:keep], lam[:keep],
-                                 now.lambda_R[:keep], now.lambda_A[:keep], hold[:keep])
+        rows = (t, s, sd, acc, lam, now.lambda_R, now.lambda_A, hold)
+        for i in range(0, keep, block):
+            yield ReferenceBlock(*(r[i:min(i + block, keep)] for r in rows))
         if failure is not None:
             i, j = failure
             _raise_failure(env, stages, i, j, float(t[i] + (0.0, h / 2, h / 2, h)[j]))
