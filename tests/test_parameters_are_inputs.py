@@ -5,6 +5,7 @@ tasks that differ only in their numbers share the generated code, and gcc runs o
 from __future__ import annotations
 
 import dataclasses
+import tempfile
 
 import casadi as ca
 import numpy as np
@@ -57,15 +58,20 @@ def test_other_numbers_run_no_compiler(monkeypatch: pytest.MonkeyPatch) -> None:
     task = load_builtin("crank_free_knob")
     _kernels(task, compile_c=True)  # builds (or finds) the libraries once
     calls: list[object] = []
-    real = robot_terms.subprocess.run
+    for name in ("run", "Popen"):  # gcc is started with Popen; run for any other tool
+        real = getattr(robot_terms.subprocess, name)
 
-    def counted(*args: object, **kwargs: object) -> object:
-        calls.append(args)
-        return real(*args, **kwargs)  # type: ignore[call-overload]
+        def counted(*args: object, _real: object = real, **kwargs: object) -> object:
+            calls.append(args)
+            return _real(*args, **kwargs)  # type: ignore[operator]
 
-    monkeypatch.setattr(robot_terms.subprocess, "run", counted)
+        monkeypatch.setattr(robot_terms.subprocess, name, counted)
     _kernels(_changed(task), compile_c=True)
     assert calls == []
+    with tempfile.TemporaryDirectory() as empty:  # the watch sees gcc where it runs
+        monkeypatch.setenv("XDG_CACHE_HOME", empty)
+        _kernels(_changed(task), compile_c=True)
+    assert calls
 
 
 def test_the_numbers_given_are_the_numbers_used() -> None:

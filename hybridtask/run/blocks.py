@@ -24,7 +24,12 @@ from hybridtask.errors import HybridTaskError
 from hybridtask.model.coupled_kernels import ControlKernelOutput, ForwardDynamics
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.checks import conditioning
-from hybridtask.run.reference import ReferenceSample, TaskProfiles, reference_trajectory
+from hybridtask.run.reference import (
+    ReferenceBlock,
+    ReferenceSample,
+    TaskProfiles,
+    reference_blocks,
+)
 from hybridtask.run.sample_checks import SAMPLE_CHECKS, CheckContext, check_context
 from hybridtask.run.state import State, Work
 from hybridtask.run.step_kernels import ChainOutput, SampleKernels
@@ -185,39 +190,14 @@ class _Run:
         steps = {"qddot": fd.qddot, "sddot": fd.sddot,
                  "lambda": np.concatenate((fd.lambda_A, fd.lambda_R)), "F": fd.F,
                  "work": np.array(step.work), "mean": step.mean_sddot,
-                 "drift": np.array([step.drift])}
+                 "drift": np.array([step.drift]),
+                 "velocity_residual": np.array([step.velocity_residual])}
         start = dict(zip(("q", "qdot", "s", "sdot"), x, strict=True))
         bias_next = np.where(self.tracked, ctl.sddot - step.mean_sddot, 0.0)
         end = np.concatenate((*step.state, bias_next))[None]
         return ChainOutput({k: v[None] for k, v in start.items()},
                            {k: np.asarray(v)[None] for k, v in control.items()},
                            {k: v[None] for k, v in steps.items()}, end), solution
-
-
-class ReferenceBlock(NamedTuple):  # stand-in until reference.py yields blocks
-    t: Array
-    s: Array
-    sdot: Array
-    sddot: Array
-    lambda_A: Array
-    lambda_R: Array
-    lambda_A_profile: Array
-    sddot_hold: Array
-
-    def sample(self, i: int) -> ReferenceSample:
-        return ReferenceSample(float(self.t[i]), *(v[i] for v in tuple(self)[1:]))
-
-
-def reference_blocks(profiles: TaskProfiles, env: object, *, forces: bool, block: int
-                     ) -> Iterator[ReferenceBlock]:
-    rows: list[ReferenceSample] = []
-    for r in reference_trajectory(profiles, env, forces=forces):  # type: ignore[arg-type]
-        rows.append(r)
-        if len(rows) == block:
-            yield ReferenceBlock(*(np.array(v) for v in zip(*rows, strict=True)))
-            rows = []
-    if rows:
-        yield ReferenceBlock(*(np.array(v) for v in zip(*rows, strict=True)))
 
 
 def _law_inputs(ref: ReferenceBlock, motion_mask: NDArray[np.bool_]) -> tuple[Array, Array]:

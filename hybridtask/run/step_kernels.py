@@ -49,6 +49,7 @@ class StepOutput(NamedTuple):
     work: Work
     mean_sddot: Array  # (ṡ(t + h) − ṡ(t)) / h, the step's mean acceleration
     drift: float  # ‖(Γ(s) − k(q))‖ (position; rotation vector) left by the step, restored
+    velocity_residual: float  # ‖J q̇ − T ṡ‖ (15) at the step's end
     finite: bool  # every output finite (else the model is singular over the step)
 
 
@@ -256,11 +257,12 @@ class SampleKernels:
 
     def step(self, x: State, u: ArrayLike, h: float) -> StepOutput:
         """One RK4 step of length h [s] with u [N·m] held, coupling restored at its end."""
-        q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift, _ = self._step(
+        q, qd, s, sd, qdd, sdd, lam, F, work, mean, drift, velocity = self._step(
             x.q, x.qdot, x.s, x.sdot, u, np.array([h]), self._p)
         d = self.d
         return StepOutput(State(q, qd, s, sd), ForwardDynamics(qdd, sdd, lam[:d], lam[d:], F),
-                          Work(*work.tolist()), mean, float(drift[0]), self._step.finite)
+                          Work(*work.tolist()), mean, float(drift[0]), float(velocity[0]),
+                          self._step.finite)
 
 
 class ChainOutput(NamedTuple):
