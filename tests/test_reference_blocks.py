@@ -43,12 +43,17 @@ def _assert_same(got: list[ReferenceSample], expected: list[ReferenceSample]) ->
                                    err_msg=field)
 
 
+ORACLE_RATE = 200.0  # [Hz]
+
+
 @pytest.mark.parametrize("path", BUILTIN_TASKS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("forces", [True, False])
 def test_every_builtin_task_equals_the_oracle(path, forces: bool) -> None:  # type: ignore[no-untyped-def]
+    """The whole task at 200 Hz (the oracle costs ~1 ms a sample where it integrates)."""
     env, profiles = _setup(load_task(path))
-    got = list(reference_trajectory(profiles, env, forces=forces))
-    _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env, forces=forces)))
+    got = list(reference_trajectory(profiles, env, forces=forces, rate=ORACLE_RATE))
+    _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env, forces=forces,
+                                                                 rate=ORACLE_RATE)))
     if forces or not profiles.motion_mask.all():
         assert np.all(np.isfinite([x.lambda_A for x in got]))
     else:
@@ -87,8 +92,9 @@ def test_other_numbers_generate_the_same_code(monkeypatch: pytest.MonkeyPatch) -
     runs = []
     for t in (task, with_parameters(task, m_d=4.5, F_c=2.0, b_d=7.0)):
         env, profiles = _setup(t)
-        got = list(reference_trajectory(profiles, env))
-        _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env)))
+        got = list(reference_trajectory(profiles, env, rate=ORACLE_RATE))
+        _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env,
+                                                                     rate=ORACLE_RATE)))
         runs.append(np.array([x.s for x in got]))
     sources = []
     for fn in built:
