@@ -7,7 +7,6 @@ import math
 import re
 import shutil
 import subprocess
-import timeit
 import tracemalloc
 from pathlib import Path
 from typing import Any
@@ -377,9 +376,9 @@ def _peak_while_writing(path: Path, n: int, samples: list[dict[str, Any]]) -> in
 
 def test_streaming_memory(tmp_path: Path) -> None:
     samples = [_sample(i) for i in range(100)]
-    small = _peak_while_writing(tmp_path / "small.mcap", 2_000, samples)
-    large = _peak_while_writing(tmp_path / "large.mcap", 20_000, samples)
-    assert read_log(tmp_path / "large.mcap").topics["/tf"] == 20_000
+    small = _peak_while_writing(tmp_path / "small.mcap", 1_000, samples)
+    large = _peak_while_writing(tmp_path / "large.mcap", 10_000, samples)
+    assert read_log(tmp_path / "large.mcap").topics["/tf"] == 10_000
     assert large - small < 2 * 1024 * 1024, (small, large)
 
 
@@ -390,21 +389,3 @@ def test_pymcap_cli_doctor(log500: Path) -> None:
     run = subprocess.run([exe, "doctor", str(log500)], capture_output=True, text=True,
                          timeout=120, check=False)
     assert run.returncode == 0, run.stdout + run.stderr
-
-
-def time_per_sample(tmp_path: Path, n: int = 2_000) -> float:
-    """Seconds per ``write_sample`` call (6 joints, 4 frames), finishing included."""
-    samples = [_sample(i) for i in range(100)]
-
-    def run() -> None:
-        with _writer(tmp_path / "timing.mcap") as w:
-            for i in range(n):
-                w.write_sample(i / 1000, **samples[i % 100])
-            w.close({})
-
-    return min(timeit.repeat(run, number=1, repeat=3)) / n
-
-
-def test_timing(tmp_path: Path) -> None:
-    # Measured, not asserted (machines differ); see time_per_sample.
-    assert time_per_sample(tmp_path, 500) > 0

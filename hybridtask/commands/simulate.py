@@ -24,7 +24,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hybridtask.commands.compile import (
-    compile_samples,
     desired_values,
     frames_of,
     open_log,
@@ -37,7 +36,7 @@ from hybridtask.log import McapLogWriter, read_log
 from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, raise_if_interrupted
-from hybridtask.run.blocks import BLOCK
+from hybridtask.run.blocks import BLOCK, compile_blocks
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
 from hybridtask.run.reference import (
     MAX_STEPS,
@@ -158,9 +157,9 @@ def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfile
             yield np.asarray(u[-1], dtype=float)
     nominal = build_system(task)
     last = None
-    for sample in compile_samples(nominal, profiles):
-        last = sample.control.u
-        yield last
+    for block in compile_blocks(nominal, profiles):
+        yield from block.u
+        last = block.u[-1]
     while last is not None:
         yield last
 
