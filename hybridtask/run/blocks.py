@@ -225,7 +225,11 @@ def compile_blocks(system: ContactSystem, profiles: TaskProfiles, *,
     for ref in reference_blocks(profiles, env, forces=False, block=BLOCK):
         inputs, lam = _law_inputs(ref, profiles.motion_mask)
         N = len(inputs)
-        out = run.chain(inputs)
+        # a short block (the task's last) is padded with its last row: one chain for every
+        # block (building a chain of another length costs ~20 ms), the padding discarded
+        out = run.chain(np.vstack((inputs, np.repeat(inputs[-1:], BLOCK - N, axis=0))))
+        if N < BLOCK:
+            out = out.head(N)
         good = run.usable(out)
         parts = [out.head(good)] if good else []
         solutions: dict[int, TorqueSolution] = {}
