@@ -61,3 +61,26 @@ def test_fused_kernels_equal_the_reference_path(name: str, compile_c: bool) -> N
             _close(a, b, 1e-10)
         _close(np.array(out.work), np.array(step.work), 1e-12)
         _close(out.mean_sddot, (step.state.sdot - sd) / 1e-3, 1e-9)
+
+
+@pytest.mark.parametrize("name", ["crank_free_knob", "drawer_friction", "table_slide"])
+def test_repeated_steps_equal_single_steps(name: str) -> None:
+    """``steps(x, u, h, m)`` (simulate's substeps in one call) is m calls of ``step``: the same
+    state, the summed work, the last drift and velocity residual; its dynamics are the first
+    step's at x under u."""
+    system = build_system(load_builtin(name))
+    profiles = task_profiles(system.task, system.environment)
+    kernels = SampleKernels(system, profiles.motion_mask, "min_torque", with_control=False)
+    init = system.require_initial_state()
+    x = State(init.q, init.qdot, init.s, init.sdot)
+    u = np.random.default_rng(1).standard_normal(system.robot.n)
+    state, start, work, drift, velocity = kernels.steps(x, u, 2e-4, 3)
+    y, total, first = x, np.zeros(4), None
+    for _ in range(3):
+        out = kernels.step(y, u, 2e-4)
+        first = first or out
+        y, total = out.state, total + np.array(out.work)
+    assert first is not None
+    for a, b in zip((*state, *start, work, [drift, velocity]),
+                    (*y, *first.start, total, [out.drift, out.velocity_residual]), strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-13)

@@ -244,10 +244,12 @@ class SampleKernels:
         Y = res[nx:].reshape((count, -1))
         n, e, d = self.n, self.e, self.d
         at = sum(self._step_sizes[4:8])
-        state = State(*np.split(res[:nx], np.cumsum([n, n, e])[:3]))
-        first = np.split(Y[0, :at], np.cumsum([n, e, d, 6 - e])[:4])
-        return (state, ForwardDynamics(*first), Y[:, at:at + 4].sum(axis=0),
-                float(Y[-1, -2]), float(Y[-1, -1]))
+        state = State(res[:n], res[n:2 * n], res[2 * n:2 * n + e], res[2 * n + e:nx])
+        y, a = Y[0], n + e + d  # q̈, s̈, λ_A, λ_R (6 − e), F (6)
+        first = ForwardDynamics(y[:n], y[n:n + e], y[n + e:a], y[a:a + 6 - e],
+                                y[a + 6 - e:a + 12 - e])
+        return (state, first, Y[:, at:at + 4].sum(axis=0), float(Y[-1, -2]),
+                float(Y[-1, -1]))
 
     def chain(self, samples: int) -> Chain:
         """The law, the torques and the step for ``samples`` consecutive samples, one call."""
