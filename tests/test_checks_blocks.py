@@ -131,3 +131,21 @@ def test_conditioning_each_equals_svds() -> None:
     Q[7, 0, 0] = np.inf
     assert np.all(np.isinf(conditioning_each(J, Q, Y_R)["cond_Q"]))
     assert set(conditioning_each(J, Q, Y_R[:, :, :0])) == {"sigma_min_J", "cond_Q"}
+
+
+def test_lapack_failures_give_nan_not_an_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where LAPACK does not converge (entries near 1e300 in a fuzzed task), the Gram path
+    falls back to the SVD, and a matrix the SVD cannot decompose gives NaN (a failed check),
+    never an exception (exit 3)."""
+    from hybridtask.run import checks
+
+    A = np.random.default_rng(0).standard_normal((5, 6, 7))
+    expected = np.linalg.svd(A, compute_uv=False)[:, -1]
+
+    def fails(*args: object, **kwargs: object) -> None:
+        raise np.linalg.LinAlgError("did not converge")
+
+    monkeypatch.setattr(checks.np.linalg, "eigvalsh", fails)
+    np.testing.assert_allclose(checks.sigma_min_each(A), expected, rtol=1e-12)
+    monkeypatch.setattr(checks.np.linalg, "svd", fails)
+    assert np.isnan(checks.sigma_min_each(A)).all()

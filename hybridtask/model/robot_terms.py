@@ -55,6 +55,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from hybridtask.outputs import signals_deferred
+
 __all__ = [
     "SUPPORTED_JOINTS",
     "SymbolicRobotTerms",
@@ -816,11 +818,13 @@ def _gcc_all(gcc: str, builds: Sequence[_Build], folder: Path) -> dict[Path, str
             for i, build in enumerate(builds):
                 c_file, so_file, log = (Path(tmp) / f"{i}.{ext}" for ext in ("c", "so", "log"))
                 c_file.write_text(build.source, encoding="utf-8")
-                with log.open("wb") as stderr:  # a file, not a pipe: gcc never blocks on it
+                # a gcc and its entry in `running` come into being together: an interrupt
+                # cannot leave a gcc that the cleanup below does not know
+                with log.open("wb") as stderr, signals_deferred():  # a file: gcc never blocks
                     process = subprocess.Popen([gcc, *_CFLAGS, str(c_file), "-o", str(so_file)],
                                                stdin=subprocess.DEVNULL,
                                                stdout=subprocess.DEVNULL, stderr=stderr)
-                running.append((process, build, so_file, log))
+                    running.append((process, build, so_file, log))
                 if len(running) >= _jobs():
                     _wait_first(running, folder, failed)
             while running:

@@ -8,6 +8,7 @@ its worst value over the samples and the time of that worst value.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
 from collections.abc import Callable, Mapping
@@ -255,14 +256,32 @@ def _extreme_singular_values(A: NDArray[np.float64]
     σ_min < 1e-3 σ_max, by SVD. Relative error: ≲ ε (σ_max/σ_min)² ≤ ~2e-10 from the Gram
     matrix, ~ε σ_max/σ_min from the SVD (ε = 2.2e-16)."""
     At = np.swapaxes(A, 1, 2)
-    eigenvalues = np.linalg.eigvalsh(At @ A if A.shape[2] <= A.shape[1] else A @ At)
+    gram = At @ A if A.shape[2] <= A.shape[1] else A @ At
+    try:
+        eigenvalues = np.linalg.eigvalsh(gram)
+    except np.linalg.LinAlgError:  # LAPACK did not converge (entries ~1e300): all by SVD
+        eigenvalues = np.full((len(A), 1), np.nan)
     low, high = eigenvalues[:, 0], eigenvalues[:, -1]
     smallest, largest = np.sqrt(np.maximum(low, 0.0)), np.sqrt(np.maximum(high, 0.0))
     redo = ~(low >= _GRAM_RATIO**2 * high)  # ill-conditioned, zero or not finite
     if redo.any():
-        sigma = np.linalg.svd(A[redo], compute_uv=False)
-        smallest[redo], largest[redo] = sigma[:, -1], sigma[:, 0]
+        smallest[redo], largest[redo] = _svd_extremes(A[redo])
     return smallest, largest
+
+
+def _svd_extremes(A: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(σ_min, σ_max) of each matrix by SVD; NaN for a matrix LAPACK cannot decompose (not
+    finite, or too badly scaled to converge)."""
+    try:
+        sigma = np.asarray(np.linalg.svd(A, compute_uv=False), dtype=np.float64)
+        return sigma[:, -1], sigma[:, 0]
+    except np.linalg.LinAlgError:
+        out = np.full((2, len(A)), np.nan)
+        for i, a in enumerate(A):
+            with contextlib.suppress(np.linalg.LinAlgError):
+                sigma = np.linalg.svd(a, compute_uv=False)
+                out[:, i] = sigma[-1], sigma[0]
+        return out[0], out[1]
 
 
 def sigma_min_each(A: NDArray[np.float64]) -> NDArray[np.float64]:
