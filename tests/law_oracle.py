@@ -11,15 +11,15 @@ J B⁻¹ u = Q [λ_A; λ_R; s̈_K] − m (33) through the package's torque QP.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from coupled_oracle import coupled_terms
 from numpy.typing import NDArray
 from reference_oracle import solve_environment_mix
 
-from hybridtask.control.torque_qp import TorqueQP, TorqueSolution
+from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.model.system import ContactSystem, SystemTerms
+from hybridtask.run.blocks import ControlOutput
 from hybridtask.run.reference import ReferenceSample
 
 Array = NDArray[np.float64]
@@ -32,18 +32,6 @@ class Gains:
 
     kp: float
     kd: float
-
-
-class ControlOutput(NamedTuple):
-    """What the law commands at one state."""
-
-    u: Array  # joint torques [N·m]
-    lambda_A: Array  # commanded active force components (profile or (36))
-    lambda_R: Array
-    sddot: Array  # commanded (s̈_K, s̈_D)
-    rhs: Array  # Q [λ_A; λ_R; s̈_K] − m
-    F: Array  # commanded wrench Y_A λ_A + Y_R λ_R
-    solution: TorqueSolution
 
 
 class HybridInverseDynamics:
