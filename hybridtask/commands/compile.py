@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
@@ -121,16 +120,10 @@ class _EnergyAccount:
 
     def __init__(self, system: ContactSystem, x0: State) -> None:
         self.system = system
-        self.E0 = self._energies(x0)
+        self.E0 = system.energies(*x0)
         self.work = np.zeros(4)
         self.abs_contact = 0.0
         self.abs_input = 0.0
-
-    def _energies(self, x: State) -> tuple[float, float]:
-        robot = self.system.robot
-        e = self.system.environment.energy(x.s, x.sdot)
-        return (robot.kinetic_energy(x.q, x.qdot) + robot.potential_energy(x.q),
-                e.kinetic + e.potential)
 
     def add_many(self, works: Array) -> None:
         """The work over steps, one row each (:class:`Work`'s order)."""
@@ -140,7 +133,7 @@ class _EnergyAccount:
 
     def residuals(self, x: State) -> tuple[float, float]:
         """(robot, environment) residuals relative to the work transferred."""
-        E_robot, E_env = self._energies(x)
+        E_robot, E_env = self.system.energies(*x)
         w_in, w_damp, w_contact, w_diss = self.work
         robot = w_in - (E_robot - self.E0[0]) - w_damp - w_contact
         env = w_contact - (E_env - self.E0[1]) - w_diss
@@ -159,16 +152,15 @@ class _CompileRun:
         self.lam_scale = _force_scale(profiles)
         self.energy: _EnergyAccount | None = None
         self.writer: McapLogWriter | None = None
-        self.last: CompiledSample | None = None
+        self.last: State | None = None  # the state at the last sample
         self.samples = 0
         self.context = check_context(system, profiles)
 
     def add(self, block: CompiledBlock) -> None:
         """Account for a block of samples (and stream it to the log)."""
         system = self.system
-        first = block.sample(0)
         if self.energy is None:
-            self.energy = _EnergyAccount(system, first.state)
+            self.energy = _EnergyAccount(system, block.state(0))
         if self.writer is None and self.output is not None:
             self.writer = open_log(self.output, system, tuple(block.checks),
                                    desired_names(system))
@@ -188,13 +180,13 @@ class _CompileRun:
         self.energy.add_many(block.works())
         if self.writer is not None:
             _write(self.writer, system, block)
-        self.last = block.sample(len(block) - 1)
+        self.last = block.state(len(block) - 1)
         self.samples += len(block)
 
     def completed(self) -> None:
         """The energy balance of the whole task (docs/model.md#energy-balance)."""
         assert self.energy is not None and self.last is not None
-        r_robot, r_env = self.energy.residuals(self.last.state)
+        r_robot, r_env = self.energy.residuals(self.last)
         self.tracker.update("energy_balance_robot", r_robot, None)
         if self.system.environment.d:
             self.tracker.update("energy_balance_environment", r_env, None)
@@ -301,35 +293,49 @@ def desired_names(system: ContactSystem) -> tuple[str, ...]:
             *env.reaction_names)
 
 
+def desired_rows(s: Array, sdot: Array, lambda_A: Array, lambda_R: Array) -> Array:
+    """The values of /task/desired, one row per sample (N, ·) in :func:`desired_names`'s
+    order: s and ṡ of each coordinate, then λ_A and λ_R."""
+    return np.hstack((np.stack((s, sdot), axis=2).reshape(len(s), -1), lambda_A, lambda_R))
+
+
 def desired_values(system: ContactSystem, ref: ReferenceSample, lambda_A: Array
                    ) -> dict[str, float]:
     """The desired values logged on /task/desired at one sample, by name."""
-    row = np.concatenate((np.column_stack((ref.s, ref.sdot)).ravel(), lambda_A, ref.lambda_R))
+    row = desired_rows(ref.s[None], ref.sdot[None], np.asarray(lambda_A)[None],
+                       ref.lambda_R[None])[0]
     return dict(zip(desired_names(system), row.tolist(), strict=True))
 
 
+def frame_poses(system: ContactSystem, q: Array, env_position: Array, env_rotation: Array
+                ) -> tuple[Array, Array]:
+    """The /tf poses in ``world`` of every robot link, C and Γ(s) (``environment_contact``)
+    at N samples: positions (N, L + 1, 3) [m], quaternions (N, L + 1, 4) x, y, z, w."""
+    positions, quaternions = system.robot.link_poses_block(q)
+    return (np.concatenate((positions, env_position[:, None]), axis=1),
+            np.concatenate((quaternions, se3.quaternions(env_rotation)[:, None]), axis=1))
+
+
 def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
-    """Every robot link, C, and Γ(s) as ``environment_contact``, in ``world``, for /tf."""
-    out = {name: (p, quat, "world") for name, p, quat in system.robot.link_poses(x.q)}
+    """:func:`frame_poses` at one state, by frame name (for ``write_sample``)."""
     env = system.environment_pose(x.s)
-    out["environment_contact"] = (env.translation.tolist(),
-                                  pin.Quaternion(env.rotation).coeffs().tolist(), "world")
-    return out
+    positions, quaternions = frame_poses(system, x.q[None], env.translation[None],
+                                         env.rotation[None])
+    names = (*system.robot.link_names, "environment_contact")
+    return {name: (p.tolist(), quat.tolist(), "world")
+            for name, p, quat in zip(names, positions[0], quaternions[0], strict=True)}
 
 
 def _write(writer: McapLogWriter, system: ContactSystem, block: CompiledBlock) -> None:
     """A block of samples on every topic: the state, the torques, what they cause, the
     desired values, the checks; /tf: every link, C and Γ(s) (``environment_contact``)."""
     x, st, c, ref = block.start, block.step, block.control, block.reference
-    positions, quaternions = system.robot.link_poses_block(x["q"])
+    positions, quaternions = frame_poses(system, x["q"], c["env_position"], c["env_rotation"])
     d = block.lambda_profile.shape[1]
-    desired = np.hstack((np.stack((ref.s, ref.sdot), axis=2).reshape(len(block), -1),
-                         c["lambda_A"], ref.lambda_R))
     writer.write_block(
         block.t, q=x["q"], qdot=x["qdot"], qddot=st["qddot"], u=block.u,
-        frame_positions=np.concatenate((positions, c["env_position"][:, None]), axis=1),
-        frame_quaternions=np.concatenate((quaternions, se3.quaternions(
-            c["env_rotation"])[:, None]), axis=1),
+        frame_positions=positions, frame_quaternions=quaternions,
         s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
-        lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:], desired=desired,
+        lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:],
+        desired=desired_rows(ref.s, ref.sdot, c["lambda_A"], ref.lambda_R),
         checks=np.column_stack(list(block.checks.values())))

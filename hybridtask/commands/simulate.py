@@ -308,7 +308,7 @@ class _Record:
                                             np.ones(6 - env.e, dtype=bool)))
         self.work = np.zeros(4)
         self.abs_contact = self.abs_input = 0.0
-        self.E0 = _energies(plant.system, plant.x0)
+        self.E0 = plant.system.energies(*plant.x0)
         self.writer: McapLogWriter | None = None
         self.pending: list[tuple[float, dict[str, float]]] = []  # samples not yet tracked
 
@@ -328,7 +328,7 @@ class _Record:
                                                 x.qdot, x.sdot)
         lam = np.concatenate((fd.lambda_A, fd.lambda_R))
         lam_des = np.concatenate((ref.lambda_A_profile, ref.lambda_R))
-        E = _energies(system, x)
+        E = system.energies(*x)
         w = self.work
         residual = (w[0] - (E[0] - self.E0[0]) - w[1] - w[2], w[2] - (E[1] - self.E0[1]) - w[3])
         for key, value in (("t", ref.t), ("s", x.s), ("s_des", ref.s), ("sdot", x.sdot),
@@ -464,12 +464,3 @@ def _measured_lambda(plant: _Plant, nominal: ContactSystem, x: State, u: Array) 
     env = nominal.environment.terms(x.s, x.sdot)
     Y = np.column_stack((env.Y_A, env.Y_R))
     return np.asarray(np.linalg.lstsq(Y, fd.F, rcond=None)[0], dtype=float)
-
-
-def _energies(system: ContactSystem, x: State) -> tuple[float, float]:
-    """(robot, environment) total energies [J]."""
-    robot = system.robot
-    e = system.environment.energy(x.s, x.sdot)
-    return (robot.kinetic_energy(x.q, x.qdot) + robot.potential_energy(x.q),
-            e.kinetic + e.potential)
-

@@ -34,6 +34,7 @@ class ContactConstraints:
                          [ca.densify(ca.vertcat(*margins)) if margins else ca.SX(0, 1)])
         self._fn = fn
         self._eval = BufferedFunction(fn)
+        self._maps: dict[int, BufferedFunction] = {}  # margins_each's, by block length
         self._p = env.p_values
 
     def margins(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
@@ -45,10 +46,18 @@ class ContactConstraints:
 
     def margins_each(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
                      lambda_R: ArrayLike) -> NDArray[np.float64]:
-        """:meth:`margins` at N samples (rows of each argument): (N, constraints)."""
+        """:meth:`margins` at N samples (rows of each argument): (N, constraints), one call
+        of the function mapped over N (built once per N)."""
         s = np.atleast_2d(s)
+        N = len(s)
         if not self.names:
-            return np.zeros((len(s), 0))
-        columns = np.hstack((s, np.atleast_2d(sdot), np.atleast_2d(lambda_A),
-                             np.atleast_2d(lambda_R), np.tile(self._p, (len(s), 1)))).T
-        return np.asarray(self._fn.map(len(s))(columns)).T.reshape(len(s), -1)
+            return np.zeros((N, 0))
+        mapped = self._maps.get(N)
+        if mapped is None:
+            x = ca.MX.sym("x", self._fn.nnz_in(0) - self._p.size, N)
+            mapped = BufferedFunction(ca.Function("contact_constraints_block", [x], [ca.vec(
+                self._fn.map(N)(ca.vertcat(x, ca.repmat(ca.DM(self._p), 1, N))))]))
+            self._maps[N] = mapped
+        rows = np.hstack((s, np.atleast_2d(sdot), np.atleast_2d(lambda_A),
+                          np.atleast_2d(lambda_R)))
+        return mapped(rows.T).reshape(N, len(self.names))

@@ -72,6 +72,15 @@ class ContactSystem:
         target = pin.SE3(env.rotation, env.position)
         return float(np.linalg.norm(pin.log6(robot.pose.actInv(target)).vector))
 
+    def energies(self, q: ArrayLike, qdot: ArrayLike, s: ArrayLike, sdot: ArrayLike
+                 ) -> tuple[float, float]:
+        """(robot, environment) total energies [J]: kinetic + potential of each
+        (docs/model.md#energy-balance)."""
+        robot = self.robot
+        e = self.environment.energy(s, sdot)
+        return (robot.kinetic_energy(q, qdot) + robot.potential_energy(q),
+                e.kinetic + e.potential)
+
     def velocity_residual(self, robot: RobotTerms, env: EnvironmentTerms, qdot: ArrayLike,
                           sdot: ArrayLike) -> float:
         """‖J q̇ − T ṡ‖ of (15)."""

@@ -101,9 +101,14 @@ class CompiledBlock:
         work = self.step["work"]
         return work[:-1] if self.last else work
 
+    def state(self, i: int) -> State:
+        """The state at row i."""
+        x = self.start
+        return State(x["q"][i], x["qdot"][i], x["s"][i], x["sdot"][i])
+
     def sample(self, i: int) -> CompiledSample:
         """Row i as a :class:`CompiledSample`."""
-        c, st, x = self.control, self.step, self.start
+        c, st = self.control, self.step
         d = self.lambda_profile.shape[1]
         u = self.u[i]
         solution = self.solutions.get(i) or TorqueSolution(
@@ -112,8 +117,7 @@ class CompiledBlock:
         lam = st["lambda"][i]
         last = self.last and i == len(self) - 1
         return CompiledSample(
-            float(self.t[i]), State(x["q"][i], x["qdot"][i], x["s"][i], x["sdot"][i]),
-            self.reference.sample(i),
+            float(self.t[i]), self.state(i), self.reference.sample(i),
             ControlOutput(u, c["lambda_A"][i], c["lambda_R"][i], c["sddot"][i], c["rhs"][i],
                           c["F"][i], solution),
             ForwardDynamics(st["qddot"][i], st["sddot"][i], lam[:d], lam[d:], st["F"][i]),
