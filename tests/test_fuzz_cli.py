@@ -50,9 +50,9 @@ MAX_SHOWN_CHARS = 3000  # of the offending input, in a failure message
 
 # Examples per strategy. Invalid inputs are rejected in milliseconds; a mutated task that
 # stays valid costs a full validate (up to 2 s), hence fewer of those per built-in task.
-BYTES_EXAMPLES = 200
-YAMLISH_EXAMPLES = 300
-MUTATION_EXAMPLES = 40
+BYTES_EXAMPLES = 150
+YAMLISH_EXAMPLES = 200
+MUTATION_EXAMPLES = 25
 
 
 

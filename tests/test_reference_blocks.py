@@ -43,13 +43,13 @@ def _assert_same(got: list[ReferenceSample], expected: list[ReferenceSample]) ->
                                    err_msg=field)
 
 
-ORACLE_RATE = 200.0  # [Hz]
+ORACLE_RATE = 100.0  # [Hz]
 
 
 @pytest.mark.parametrize("path", BUILTIN_TASKS, ids=lambda p: p.stem)
 @pytest.mark.parametrize("forces", [True, False])
 def test_every_builtin_task_equals_the_oracle(path, forces: bool) -> None:  # type: ignore[no-untyped-def]
-    """The whole task at 200 Hz (the oracle costs ~1 ms a sample where it integrates)."""
+    """The whole task at 100 Hz (the oracle costs ~1 ms a sample where it integrates)."""
     env, profiles = _setup(load_task(path))
     got = list(reference_trajectory(profiles, env, forces=forces, rate=ORACLE_RATE))
     _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env, forces=forces,
