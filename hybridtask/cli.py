@@ -183,7 +183,8 @@ def render_validation(report: ValidationReport) -> None:
     out.print(f"coordinates: {', '.join(report.coordinates)}   dynamic modes: {modes}")
     out.print(_text(f"forces: active [{', '.join(report.active)}]  reaction "
                      f"[{', '.join(report.reaction)}]"))
-    out.print(f"duration {report.duration:g} s at {report.rate:g} Hz ({report.samples} samples)")
+    out.print(f"duration {report.duration:g} s at {report.rate:g} Hz ({report.samples} samples); "
+              f"the robot's path by compile's loop at {report.path_rate:g} Hz")
     out.print(f"q0 = {np.array2string(report.q0, precision=4, separator=', ')} "
               f"(IK residual {report.ik_residual:.2e})")
     out.print(f"σ(J) = {np.array2string(report.singular_values_J, precision=4, separator=', ')}"
@@ -206,12 +207,17 @@ def render_validation(report: ValidationReport) -> None:
 def validate(
     file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
     max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    path_rate: Annotated[float | None, typer.Option(
+        "--path-rate", help="Rate [Hz] of the robot's path check by compile's loop (default: "
+        "the task's rate, coarser beyond 20,001 samples).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
-    """Check a task file: well-formed, consistent, reachable, free of jamming."""
+    """Check a task file: well-formed, consistent, reachable, free of jamming, and within the
+    robot's limits along compile's own path."""
     from hybridtask.commands.validate import validate_task
 
-    report = _run(lambda: validate_task(file, max_steps=max_steps), json_out)
+    report = _run(lambda: validate_task(file, max_steps=max_steps, path_rate=path_rate),
+                  json_out)
     if json_out:
         print(json.dumps(report.to_dict(), indent=2, allow_nan=False))
     else:

@@ -339,9 +339,9 @@ def test_absurd_rate_does_not_hang(tmp_path: Path) -> None:
     try:
         done = subprocess.run(
             [sys.executable, "-c", "from hybridtask.cli import main; main()", "validate",
-             str(path)], capture_output=True, text=True, timeout=10, env=env, cwd=tmp_path,
+             str(path)], capture_output=True, text=True, timeout=60, env=env, cwd=tmp_path,
             check=False)
     except subprocess.TimeoutExpired:
-        pytest.fail("validate did not finish within 10 s")
+        pytest.fail("validate did not finish within 60 s: a hang, not slowness")
     assert done.returncode in (1, 2), done.stderr
     assert "task.rate" in done.stdout + done.stderr

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import functools
 import hashlib
-import math
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
@@ -33,7 +32,7 @@ from hybridtask.run.blocks import (
     compile_blocks,
     solve_torques,
 )
-from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.checks import CheckResult, CheckTracker, task_tolerances
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -215,10 +214,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     robot = system.robot
     profiles = retimed(task_profiles(task, system.environment), rate=rate)
     require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)
-    tolerances = check_tolerances(task.checks.tolerances, task.checks.tolerance_locations,
-                                  [c.name for c in task.checks.constraints])
-    if not task.checks.torque_limits:
-        tolerances["torque_limit_ratio"] = math.inf
+    tolerances = task_tolerances(task.checks)
     target = None if output is None else plan_log(output, task.input_files, force)
     run = _CompileRun(system, profiles, CheckTracker(tolerances), target)
     init = system.require_initial_state()

@@ -37,7 +37,7 @@ from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, raise_if_interrupted
 from hybridtask.run.blocks import BLOCK, compile_blocks
-from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.checks import CheckResult, CheckTracker, task_tolerances
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -403,9 +403,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     torques = (_torque_source(nominal_task, options, profiles)
                if options.controller == "feedforward" else None)
     hybrid = _HybridController(nominal, profiles) if options.controller == "hybrid" else None
-    tracker = CheckTracker(check_tolerances(nominal_task.checks.tolerances,
-                                            nominal_task.checks.tolerance_locations,
-                                            [c.name for c in nominal_task.checks.constraints]))
+    tracker = CheckTracker(task_tolerances(nominal_task.checks))
     inputs = (*nominal_task.input_files, *(() if options.torques is None else (options.torques,)))
     target = None if log is None else plan_log(log, inputs, force)
     record = _Record(plant, nominal, profiles, tracker, target)

@@ -2,7 +2,10 @@
 
 Loads and types the task, builds the robot and environment, solves the initial inverse
 kinematics, shapes every profile, then checks the environment along the whole desired
-trajectory (every sample) and the robot along it (inverse kinematics at a subset of samples).
+trajectory (every sample) and the robot along it by compile's own loop
+(:func:`hybridtask.run.blocks.compile_blocks`: the same law, redundancy objective, posture and
+gains), at the task's rate or, for a long task, at a coarser path rate: where validate passes
+the robot's limits, compile meets them too (docs/model.md#the-two-loops-compile-and-simulate).
 An expression that is NaN or inf somewhere on the trajectory is invalid input: it is blamed
 on the sample of a table profile that leads there, else on the expression itself.
 """
@@ -30,12 +33,13 @@ from hybridtask.model.environment import (
 )
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import raise_if_interrupted
+from hybridtask.run.blocks import CompileStoppedError, compile_blocks
 from hybridtask.run.checks import (
     CheckResult,
     CheckTracker,
-    check_tolerances,
     conditioning,
     sigma_min_each,
+    task_tolerances,
 )
 from hybridtask.run.reference import (
     MAX_STEPS,
@@ -43,16 +47,21 @@ from hybridtask.run.reference import (
     TaskProfiles,
     reference_trajectory,
     require_work,
+    retimed,
     task_profiles,
 )
+from hybridtask.run.sample_checks import SAMPLE_CHECKS, check_context
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.expressions import expression_names
 from hybridtask.taskfile.spec import ConstraintSpec, Expr, Task
 
-__all__ = ["DAMPING_HINT", "ValidationReport", "damping_sample_ratio", "validate_task"]
+__all__ = ["DAMPING_HINT", "PATH_SAMPLES", "ValidationReport", "damping_sample_ratio",
+           "default_path_rate", "validate_task"]
 
 Array = NDArray[np.float64]
-ROBOT_PATH_POINTS = 100  # inverse kinematics along the task at about this many samples
+#: the robot's path check runs compile's loop at the task's rate up to this many samples,
+#: at a coarser rate beyond (a 1-hour task at 1 kHz: 5.6 Hz)
+PATH_SAMPLES = 20_001
 _SPLINE_DECAY = 2.0 - math.sqrt(3.0)  # how fast a cubic spline forgets a sample, per interval
 
 
@@ -83,6 +92,7 @@ class ValidationReport:
     sigma_min_JtYR: float
     cond_Q: float
     ik_residual: float
+    path_rate: float  # [Hz] of the robot's path check (compile's loop)
     checks: list[CheckResult]
     elapsed: float  # [s]
     warnings: list[str] = field(default_factory=list)
@@ -111,7 +121,7 @@ class ValidationReport:
             "Y_R": self.Y_R.tolist(), "Y_A": self.Y_A.tolist(),
             "singular_values_J": self.singular_values_J.tolist(),
             "sigma_min_JtYR": num(self.sigma_min_JtYR), "cond_Q": num(self.cond_Q),
-            "ik_residual": self.ik_residual, "elapsed": self.elapsed,
+            "ik_residual": self.ik_residual, "path_rate": self.path_rate, "elapsed": self.elapsed,
             "checks": [c.to_dict() for c in self.checks], "warnings": self.warnings,
         }
 
@@ -262,25 +272,20 @@ _BLOCK = 1024  # samples of the desired trajectory whose checks are computed tog
 
 
 class _Walk:
-    """The desired trajectory, sample by sample: its checks are computed a block at a time;
-    the robot's (inverse kinematics, σ_min(J), jamming, cond(Q)) at every ``stride``-th."""
+    """The desired trajectory, sample by sample: its checks are computed a block at a time."""
 
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                 path: _PathCheck, q0: Array | None) -> None:
-        self.system, self.tracker, self.path, self.q = system, tracker, path, q0
-        self.kernels = CoupledKernels(system.environment, system.robot.n, profiles.motion_mask,
-                                      "min_torque")
+                 path: _PathCheck) -> None:
+        self.system, self.tracker, self.path = system, tracker, path
         self.constraints = ContactConstraints(system.task.checks.constraints,
                                               system.environment)
         self.both = [j for j, m in enumerate(profiles.modes) if m == "both"]
-        self.stride = max(1, profiles.samples // ROBOT_PATH_POINTS)
-        self.last = profiles.samples - 1
-        self.block: list[tuple[int, ReferenceSample]] = []
+        self.block: list[ReferenceSample] = []
 
-    def add(self, i: int, ref: ReferenceSample) -> None:
-        """Sample i of the trajectory."""
+    def add(self, ref: ReferenceSample) -> None:
+        """The next sample of the trajectory."""
         self.path.add(ref.t, ref.s, ref.sdot)
-        self.block.append((i, ref))
+        self.block.append(ref)
         if len(self.block) == _BLOCK:
             self.flush()
 
@@ -289,9 +294,8 @@ class _Walk:
         if not self.block:
             return
         raise_if_interrupted()
-        block, self.block = self.block, []
+        refs, self.block = self.block, []
         env_model, tracker = self.system.environment, self.tracker
-        refs = [ref for _, ref in block]
         times = np.array([ref.t for ref in refs])
         terms = env_model.terms_batch(np.array([r.s for r in refs]),
                                       np.array([r.sdot for r in refs]))
@@ -308,35 +312,42 @@ class _Walk:
             _check_constraints(self.path, specs, margins, ref.t, ref.s, ref.sdot)
             for name, margin in zip(self.constraints.names, margins, strict=True):
                 tracker.update(name, float(margin), ref.t)
-        if self.q is None:
-            return
-        for b, (i, ref) in enumerate(block):
-            if i % self.stride == 0 or i == self.last:
-                self._robot(ref, EnvironmentTerms(*(field[b] for field in terms)))
-
-    def _robot(self, ref: ReferenceSample, env: EnvironmentTerms) -> None:
-        """Reachability, joint limits, σ_min(J) and jamming at one sample, by IK."""
-        system, tracker = self.system, self.tracker
-        robot = system.robot
-        assert self.q is not None
-        ik = robot.inverse_kinematics(system.environment_pose(ref.s), self.q)
-        self.q = q = ik.q
-        tracker.update("path_ik_residual", ik.residual, ref.t)
-        margins = np.minimum(q - robot.lower, robot.upper - q)
-        worst = int(np.argmin(margins))
-        tracker.update("joint_limit_margin", float(margins[worst]), ref.t,
-                       f"joint {robot.joint_names[worst]}")
-        rt = robot.terms(q, np.zeros(robot.n))
-        c = conditioning(rt.J, self.kernels.coupling_matrix(rt, ref.s, ref.sdot), env.Y_R)
-        for name in ("sigma_min_J", "sigma_min_JtYR", "cond_Q"):
-            if name in c:
-                tracker.update(name, c[name], ref.t)
 
 
-def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> ValidationReport:
+def default_path_rate(profiles: TaskProfiles) -> float:
+    """The rate [Hz] of the robot's path check: the task's, up to :data:`PATH_SAMPLES`."""
+    return min(profiles.rate, (PATH_SAMPLES - 1) / profiles.duration)
+
+
+def _robot_path(system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker) -> None:
+    """The robot's limits and conditioning along the task, where compile's loop takes it
+    (the checks marked ``path`` in :data:`~hybridtask.run.sample_checks.SAMPLE_CHECKS`);
+    a stop of that loop (a singular model) fails ``compile_completed``."""
+    context = check_context(system, profiles)
+    checks = [(check, name) for check in SAMPLE_CHECKS if check.path
+              for name in check.names(context)]
+    try:
+        # non-finite values are detected and reported as failed checks, not warned about
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            for block in compile_blocks(system, profiles):
+                raise_if_interrupted()
+                for check, name in checks:
+                    tracker.update_many(name, block.checks[name], block.t,
+                                        functools.partial(check.detail, block, context))
+        tracker.update("compile_completed", 1.0, None)
+    except CompileStoppedError as stop:
+        for name, value in stop.checks.items():
+            tracker.update(name, value, stop.t)
+        tracker.update("compile_completed", 0.0, stop.t, stop.reason)
+
+
+def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
+                  path_rate: float | None = None) -> ValidationReport:
     """Validate a task file (or an already loaded :class:`Task`); see the module docstring.
 
-    A task of more than ``max_steps`` samples is refused (exit 2), as compile would.
+    ``path_rate`` [Hz]: the rate of the robot's path check (compile's loop); default
+    :func:`default_path_rate`. A task of more than ``max_steps`` samples is refused (exit 2),
+    as compile would.
     """
     start = time.perf_counter()
     task = source if isinstance(source, Task) else load_task(Path(source))
@@ -344,12 +355,21 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     env_model = system.environment
     profiles = task_profiles(task, env_model)
     require_work(profiles, 1, max_steps, task.task.timing_location)
-    tolerances = check_tolerances(task.checks.tolerances, task.checks.tolerance_locations,
-                                  [c.name for c in task.checks.constraints])
-    tracker = CheckTracker(tolerances)
+    if path_rate is not None and not (math.isfinite(path_rate) and path_rate > 0):
+        raise TaskFileError(None, f"--path-rate must be a positive finite number [Hz], got "
+                            f"{path_rate}")
+    robot_profiles = retimed(profiles, rate=default_path_rate(profiles) if path_rate is None
+                             else path_rate)
+    require_work(robot_profiles, 1, max_steps, None)
+    tracker = CheckTracker(task_tolerances(task.checks))
     init = system.initial_state()
     tracker.update("ik_residual", init.ik_residual, 0.0,
                    f"seed {np.round(init.seed, 4).tolist()}, {init.ik_iterations} iterations")
+    robot = system.robot
+    margins = np.minimum(init.q - robot.lower, robot.upper - init.q)
+    worst = int(np.argmin(margins))  # the IK clamps to the limits: a clamped q₀ fails here
+    tracker.update("joint_limit_margin", float(margins[worst]), 0.0,
+                   f"joint {robot.joint_names[worst]} at q₀ = {init.q[worst]:.6g}")
     terms = system.terms(init.q, init.qdot, init.s, init.sdot)
     rt, et = terms.robot, terms.env
     tracker.update("initial_velocity_residual", init.velocity_residual, 0.0)
@@ -359,15 +379,18 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     ratio = damping_sample_ratio(rt.B, system, profiles.rate)
     tracker.update("damping_sample_ratio", ratio, 0.0,
                    DAMPING_HINT if ratio > tracker.tolerances["damping_sample_ratio"] else "")
+    kernels = CoupledKernels(env_model, system.robot.n, profiles.motion_mask, "min_torque")
+    at_s0 = conditioning(rt.J, kernels.coupling_matrix(rt, init.s, init.sdot), et.Y_R)
     path = _PathCheck(task, env_model, profiles.rate)
+    walk = _Walk(system, profiles, tracker, path)
+    solvable = False
     try:
-        walk = _Walk(system, profiles, tracker, path, init.q if init.converged else None)
-        at_s0 = conditioning(rt.J, walk.kernels.coupling_matrix(rt, init.s, init.sdot), et.Y_R)
-        for i, ref in enumerate(reference_trajectory(profiles, env_model)):
-            walk.add(i, ref)
+        for ref in reference_trajectory(profiles, env_model):
+            walk.add(ref)
         walk.flush()
         path.flush()
         tracker.update("environment_solvable", 1.0, None)
+        solvable = True
     except SingularEnvironmentError as e:
         walk.flush()
         path.flush()
@@ -375,6 +398,8 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
     except NonFiniteError as e:
         path.walked_into(e)
         raise
+    if solvable and init.converged:
+        _robot_path(system, robot_profiles, tracker)
     return ValidationReport(
         task=task.name, path=str(task.path), n=system.robot.n, k=env_model.k, d=env_model.d,
         e=env_model.e, h=int(np.linalg.matrix_rank(np.column_stack((rt.J, et.T)), tol=1e-9)),
@@ -385,6 +410,6 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
         q0=init.q, s0=init.s, T=et.T, Y_R=et.Y_R, Y_A=et.Y_A,
         singular_values_J=np.asarray(np.linalg.svd(rt.J, compute_uv=False), dtype=np.float64),
         sigma_min_JtYR=at_s0.get("sigma_min_JtYR", math.inf), cond_Q=at_s0["cond_Q"],
-        ik_residual=init.ik_residual,
+        ik_residual=init.ik_residual, path_rate=robot_profiles.rate,
         checks=tracker.results(), elapsed=time.perf_counter() - start,
     )

@@ -13,11 +13,15 @@ import functools
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import Location, UnknownNameError
+
+if TYPE_CHECKING:
+    from hybridtask.taskfile.spec import ChecksSpec
 
 __all__ = [
     "CATALOGUE",
@@ -65,14 +69,14 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("damping_sample_ratio", "max", 0.5, "",
        "h·λ_max(B⁻¹D): the fastest joint-damping mode against the sample period (ZOH)"),
     _d("mode_mismatch", "max", 1e-6, "N or N·m", "|λ_A from (36) − λ_A profile| where both given"),
-    _d("path_ik_residual", "max", 1e-9, "m, rad", "IK residual along the task (reachability)"),
-    _d("joint_limit_margin", "min", 0.0, "rad or m",
-       "distance to the nearest joint position limit"),
+    _d("joint_limit_margin", "min", 1e-3, "rad or m",
+       "distance to the nearest joint position limit (a solution clamped to a limit fails)"),
     _d("sigma_min_J", "min", 1e-3, "", "σ_min(J): the arm is not singular (33)"),
     _d("sigma_min_JtYR", "min", 1e-6, "", "σ_min(JᵀY_R): no jamming (Remark 7)"),
     _d("cond_Q", "max", 1e8, "", "condition number of Q (24b)"),
     _d("constraint", "min", -1e-9, "", "user contact constraint margin (≥ 0 satisfied)"),
-    _d("compile_completed", "min", 1.0, "", "compile reached the task's end (1) or stopped (0)"),
+    _d("compile_completed", "min", 1.0, "",
+       "compile's loop reached the task's end (1) or stopped (0) (validate: at its path rate)"),
     _d("qp_solved", "min", 1.0, "", "the torque QP solved (1) or not (0), with its status"),
     _d("qp_equality_residual", "max", 1e-8, "m/s², rad/s²", "‖J B⁻¹ u − rhs‖ of (33)/(39)"),
     _d("torque_limit_ratio", "max", 1.0, "", "max |u_i| / effort limit_i"),
@@ -136,6 +140,16 @@ def check_tolerances(
         if name not in tolerances:
             raise UnknownNameError(locations.get(name), "check", name, tolerances)
         tolerances[name] = float(value)
+    return tolerances
+
+
+def task_tolerances(checks: ChecksSpec) -> dict[str, float]:
+    """The tolerances of a task's checks section; ``torque_limits: false`` lifts the torque
+    limit check."""
+    tolerances = check_tolerances(checks.tolerances, checks.tolerance_locations,
+                                  [c.name for c in checks.constraints])
+    if not checks.torque_limits:
+        tolerances["torque_limit_ratio"] = math.inf
     return tolerances
 
 

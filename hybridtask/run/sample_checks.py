@@ -56,6 +56,10 @@ class SampleCheck:
     """One check evaluated at every sample."""
 
     name: str
+    #: validate's path check reports it too: the robot's limits and conditioning along the
+    #: task, where compile would meet them (the tracking and residual checks measure how
+    #: closely compile integrates, which validate's coarser rate does not predict)
+    path: bool = False
 
     @property
     def definition(self) -> CheckDefinition:
@@ -95,6 +99,7 @@ class VelocityResidual(SampleCheck):
 
 class QPSolved(SampleCheck):
     name = "qp_solved"
+    path = True
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
         v = np.ones(len(block))
@@ -118,6 +123,7 @@ class QPEqualityResidual(SampleCheck):
 
 class TorqueLimitRatio(SampleCheck):
     name = "torque_limit_ratio"
+    path = True
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
         return {self.name: np.max(np.abs(block.u) / context.robot.effort_limit, axis=1)}
@@ -130,6 +136,7 @@ class TorqueLimitRatio(SampleCheck):
 
 class VelocityLimitRatio(SampleCheck):
     name = "velocity_limit_ratio"
+    path = True
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
         qd = block.start["qdot"]
@@ -143,6 +150,7 @@ class VelocityLimitRatio(SampleCheck):
 
 class JointLimitMargin(SampleCheck):
     name = "joint_limit_margin"
+    path = True
 
     @staticmethod
     def _margins(q: Array, robot: RobotModel) -> Array:
@@ -199,6 +207,7 @@ class Conditioning(SampleCheck):
     """σ_min(J), cond(Q) and σ_min(JᵀY_R) (:func:`conditioning_each`)."""
 
     name = "sigma_min_J"
+    path = True
 
     def names(self, context: CheckContext) -> tuple[str, ...]:
         return ("sigma_min_J", "cond_Q", *(("sigma_min_JtYR",) if context.reactions else ()))
