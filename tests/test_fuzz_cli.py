@@ -233,7 +233,8 @@ def check(worker: Worker, sandbox: Path, data: bytes, json_out: bool = False) ->
     target.write_bytes(data)
     saved = worker.failures / f"{hashlib.sha1(data).hexdigest()[:12]}.yaml"
     about = shown(data, saved)
-    args = ["validate", *(["--json"] if json_out else []), str(target)]
+    # the robot's path by compile's loop at a coarse rate: the inputs, not the loop, are fuzzed
+    args = ["validate", *(["--json"] if json_out else []), "--path-rate", "20", str(target)]
     try:
         answer = worker.validate(args, about)
     except AssertionError:
