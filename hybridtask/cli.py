@@ -372,18 +372,23 @@ def simulate(
     torques: Annotated[Path | None, typer.Option("--torques", help="Compiled MCAP whose "
                                                  "torques the feedforward controller applies "
                                                  "(default: compile on the fly).")] = None,
-    controller: Annotated[str, typer.Option("--controller", help="feedforward | hybrid")
-                          ] = "feedforward",
+    controller: Annotated[str | None, typer.Option(
+        "--controller", help="feedforward | hybrid (default: the task's simulate.controller, "
+        "else feedforward)")] = None,
     set_: Annotated[list[str] | None, typer.Option("--set", help="Plant parameter NAME=VALUE "
-                                                   "(repeatable).")] = None,
+                                                   "(repeatable; with the task's "
+                                                   "simulate.set).")] = None,
     scale: Annotated[list[str] | None, typer.Option("--scale", help="Plant parameter "
-                                                    "NAME=FACTOR (repeatable).")] = None,
-    damping_scale: Annotated[float, typer.Option("--damping-scale", help="Plant joint damping "
-                                                 "= nominal × this.")] = 1.0,
+                                                    "NAME=FACTOR (repeatable; with the task's "
+                                                    "simulate.scale).")] = None,
+    damping_scale: Annotated[float | None, typer.Option(
+        "--damping-scale", help="Plant joint damping = nominal × this (default: the task's, "
+        "else 1).")] = None,
     duration: Annotated[float | None, typer.Option("--duration", help="Simulated time [s] "
                                                    "(default: the task's).")] = None,
-    substeps: Annotated[int, typer.Option("--substeps", help="RK4 steps per control "
-                                          "period.")] = 5,
+    substeps: Annotated[int | None, typer.Option(
+        "--substeps", help="RK4 steps per control period (default: the task's, else 5).")
+                        ] = None,
     no_drift_control: Annotated[bool, typer.Option("--no-drift-control", help="Do not restore "
                                                    "the coupling after each step.")] = False,
     output: Annotated[Path | None, typer.Option("-o", "--output", help="Report folder "

@@ -45,5 +45,6 @@ task:
   motion:
     s_D: {waypoints: [0.0, "2*pi"], max_velocity: 3.0, max_acceleration: 6.0, max_jerk: 60}
   redundancy: {objective: min_torque}
+  feedback: {bandwidth: 50}   # simulate's hybrid controller: kp = 2500, kd = 100 (ζ = 1)
 checks:
   torque_limits: true

@@ -45,5 +45,7 @@ task:
   motion:
     s_D: {waypoints: [0.0, "2*pi", 0.0], max_velocity: 2.0, max_acceleration: 4.0, max_jerk: 40}
   redundancy: {objective: posture, kp: 25, kd: 10}   # null-space posture: no self-motion drift
+simulate:
+  controller: hybrid   # feedforward is open loop on the seventh joint's self-motion
 checks:
   torque_limits: true

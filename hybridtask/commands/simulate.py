@@ -57,6 +57,7 @@ __all__ = [
     "SimulationOptions",
     "SimulationResult",
     "perturbed_task",
+    "resolved_options",
     "simulate_task",
 ]
 
@@ -67,14 +68,18 @@ Progress = Callable[[int, int], None]
 
 @dataclass(frozen=True)
 class SimulationOptions:
-    """How to simulate: controller, plant perturbation, integration."""
+    """How to simulate: controller, plant perturbation, integration.
 
-    controller: str = "feedforward"
+    None (and names absent from ``set``/``scale``) take the task file's ``simulate:``
+    defaults, else the defaults in the comments (:func:`resolved_options`).
+    """
+
+    controller: str | None = None  # "feedforward" (default) | "hybrid"
     torques: Path | None = None  # compiled MCAP for feedforward (None: compile on the fly)
     set: Mapping[str, float] = field(default_factory=dict)  # parameter = value
     scale: Mapping[str, float] = field(default_factory=dict)  # parameter *= factor
-    robot_damping_scale: float = 1.0  # plant joint damping = nominal × this
-    substeps: int = 5  # RK4 steps per control period
+    robot_damping_scale: float | None = None  # plant joint damping = nominal × this (1)
+    substeps: int | None = None  # RK4 steps per control period (5)
     drift_control: bool = True
     duration: float | None = None  # [s], default the task's
     max_steps: int = MAX_STEPS  # samples × substeps a run may take
@@ -132,6 +137,19 @@ class SimulationResult:
                 out[name] = {"max": float(np.max(np.abs(err))),
                              "rms": float(np.sqrt(np.mean(err**2)))}
         return out
+
+
+def resolved_options(options: SimulationOptions, task: Task) -> SimulationOptions:
+    """``options`` with the task's ``simulate:`` defaults where they leave a choice open; a
+    parameter in both the task's and the options' ``set``/``scale`` takes the options'."""
+    defaults = task.simulate
+    return dataclasses.replace(
+        options,
+        controller=options.controller or defaults.controller or "feedforward",
+        set={**defaults.set, **options.set}, scale={**defaults.scale, **options.scale},
+        robot_damping_scale=next(x for x in (options.robot_damping_scale,
+                                             defaults.damping_scale, 1.0) if x is not None),
+        substeps=next(x for x in (options.substeps, defaults.substeps, 5) if x is not None))
 
 
 def perturbed_task(task: Task, values: Mapping[str, float], scales: Mapping[str, float]) -> Task:
@@ -252,7 +270,7 @@ class _HybridController:
 def _plant_task(nominal: Task, options: SimulationOptions) -> Task:
     """The plant: the nominal task with --set/--scale and the damping scale applied."""
     plant = perturbed_task(nominal, options.set, options.scale)
-    if options.robot_damping_scale != 1.0:
+    if options.robot_damping_scale is not None and options.robot_damping_scale != 1.0:
         damping = build_system(nominal).robot.damping * options.robot_damping_scale
         plant = dataclasses.replace(plant, robot=dataclasses.replace(
             plant.robot, damping=tuple(float(x) for x in damping)))
@@ -289,7 +307,9 @@ class _Plant:
                 ) -> tuple[State, ForwardDynamics, Array, float, float]:
         """``substeps`` RK4 steps over h [s]: the new state, the dynamics at x under u, their
         work, the last drift and the velocity residual (15) at the new state."""
-        return self.fused.steps(x, u, h / self.options.substeps, self.options.substeps)
+        substeps = self.options.substeps
+        assert substeps is not None  # resolved_options
+        return self.fused.steps(x, u, h / substeps, substeps)
 
 
 class _Record:
@@ -387,12 +407,14 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     write unless ``force``; ``/dev/null`` writes nothing.
     """
     start = time.perf_counter()
+    nominal_task = source if isinstance(source, Task) else load_task(Path(source))
+    options = resolved_options(options, nominal_task)
+    assert options.substeps is not None and options.robot_damping_scale is not None
     if options.controller not in CONTROLLERS:
         raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
                             f"controllers: {', '.join(CONTROLLERS)}")
     if options.substeps < 1:  # too many are refused by the work limit, with the others
         raise TaskFileError(None, f"--substeps must be at least 1, got {options.substeps}")
-    nominal_task = source if isinstance(source, Task) else load_task(Path(source))
     plant_task = _plant_task(nominal_task, options)
     nominal = build_system(nominal_task)
     profiles = retimed(task_profiles(nominal_task, nominal.environment),

@@ -29,6 +29,7 @@ from hybridtask.taskfile.spec import (
     RedundancySpec,
     RobotSpec,
     Rotation,
+    SimulateSpec,
     Task,
     TaskSection,
     Transform,
@@ -131,6 +132,7 @@ class _Parser:
             task=section,
             checks=self.checks(data.get("checks", {})),
             source=self.doc.text,
+            simulate=self.simulate(data.get("simulate", {})),
         )
 
     def transform(self, value: dict[str, Any] | None) -> Transform:
@@ -334,8 +336,38 @@ class _Parser:
             kd=float(gains.get("kd", _DEFAULT_KD)),
             location=self.key_loc(p),
             timing_location=self.loc((*p, "rate")) if "rate" in data else self.key_loc(p),
-            feedback=FeedbackSpec(**{k: float(v) for k, v in data.get("feedback", {}).items()}),
+            feedback=self.feedback(data.get("feedback", {})),
         )
+
+    def feedback(self, data: dict[str, Any]) -> FeedbackSpec:
+        """The hybrid controller's gains; ``bandwidth`` ω [rad/s] stands for kp = ω², kd = 2ω."""
+        gains = {k: float(v) for k, v in data.items() if k != "bandwidth"}
+        if "bandwidth" in data:
+            both = [k for k in ("kp", "kd") if k in data]
+            if both:
+                raise self.doc.error(("task", "feedback", both[0]), "give either bandwidth or "
+                                     "kp and kd, not both (bandwidth ω sets kp = ω², kd = 2ω)",
+                                     key=True)
+            omega = float(data["bandwidth"])
+            gains.update(kp=omega**2, kd=2.0 * omega)
+        return FeedbackSpec(**gains)
+
+    def simulate(self, data: dict[str, Any]) -> SimulateSpec:
+        """simulate's defaults; a perturbed parameter must be one of the task's."""
+        perturbation: dict[str, dict[str, float]] = {}
+        for group in ("set", "scale"):
+            perturbation[group] = {}
+            for name, value in data.get(group, {}).items():
+                if name not in self.parameters:
+                    raise UnknownNameError(self.key_loc(("simulate", group, name)), "parameter",
+                                           name, self.parameters)
+                perturbation[group][name] = float(value)
+        damping = data.get("damping_scale")
+        substeps = data.get("substeps")
+        return SimulateSpec(controller=data.get("controller"), set=perturbation["set"],
+                            scale=perturbation["scale"],
+                            damping_scale=None if damping is None else float(damping),
+                            substeps=None if substeps is None else int(substeps))
 
     def profiles(
         self, data: dict[str, Any], group: str, valid: list[str], kind: str

@@ -24,6 +24,7 @@ __all__ = [
     "RedundancySpec",
     "RobotSpec",
     "Rotation",
+    "SimulateSpec",
     "Task",
     "TaskSection",
     "Transform",
@@ -187,6 +188,18 @@ class TaskSection:
 
 
 @dataclass(frozen=True)
+class SimulateSpec:
+    """simulate's defaults for the task; the command's options override them (None: the
+    command's own default)."""
+
+    controller: str | None = None  # feedforward | hybrid
+    set: dict[str, float] = field(default_factory=dict)  # plant parameter = value
+    scale: dict[str, float] = field(default_factory=dict)  # plant parameter *= factor
+    damping_scale: float | None = None  # plant joint damping = nominal × this
+    substeps: int | None = None  # RK4 steps per control period
+
+
+@dataclass(frozen=True)
 class ConstraintSpec:
     """A user contact constraint, an expression that must hold (``>= 0``) at every sample."""
 
@@ -219,6 +232,7 @@ class Task:
     task: TaskSection
     checks: ChecksSpec
     source: str  # the file's text, attached to outputs
+    simulate: SimulateSpec = SimulateSpec()
 
     @property
     def input_files(self) -> tuple[Path, ...]:
