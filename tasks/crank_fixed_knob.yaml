@@ -38,7 +38,7 @@ environment:
   weights: {linear: "w_lin", angular: "alpha^2"}
   reaction:                               # Y_R of (48)
     f_b:   [1, 0, 0, 0, 0, 0]
-    g_bc:  [0, "-sin(s_D)", "cos(s_D)", "-r", 0, 0]
+    g_bc:  {direction: [0, "-sin(s_D)", "cos(s_D)", "-r", 0, 0], unit: N}   # a force [N]
     f_c:   [0, "cos(s_D)", "sin(s_D)", 0, 0, 0]
     m_y0:  [0, 0, 0, 0, 1, 0]
     m_z0:  [0, 0, 0, 0, 0, 1]

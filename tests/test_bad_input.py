@@ -87,7 +87,9 @@ EXPECT: dict[str, Expect] = {
     "yaml_number_out_of_range.yaml": E2(4, "parameters.r", "1e999 is out of range", at="1e999"),
     # -- schema ------------------------------------------------------------------------------
     "schema_version_2.yaml": E2(2, "hybridtask:", "expected 1, got 2", at="2"),
-    "schema_rate_string.yaml": E2(30, "task.rate", "expected a number, got 'fast'", at="fast"),
+    "schema_rate_string.yaml": E2(30, "task.rate",
+                                  "expected a number or a constant expression, got 'fast'",
+                                  "unknown name 'fast'", at="fast"),
     "schema_name_list.yaml": E2(3, "name:", "expected a string, got a list of 3 items",
                                 at="[crank"),
     "schema_boolean_yes.yaml": E2(36, "checks.torque_limits", "expected true or false",
@@ -97,7 +99,8 @@ EXPECT: dict[str, Expect] = {
                                    at="environment"),
     "schema_unknown_field_masss.yaml": E2(14, "environment.dynamic.s_D.masss",
                                           "unknown field 'masss'",
-                                          "Allowed fields: initial, velocity", at="masss"),
+                                          "Allowed fields: initial, velocity, unit",
+                                          at="masss"),
     "schema_position_two_items.yaml": E2(16, "environment.pose.position", "expected 3 items",
                                          "got 2", at='["0"'),
     "schema_reaction_five_entries.yaml": E2(23, "environment.reaction.f_b", "expected 6 items",
@@ -186,9 +189,9 @@ EXPECT: dict[str, Expect] = {
     "infeasible_unreachable_pose.yaml": Expect((1, 2), ("residual", "seed")),
     # -- found by this suite and fixed (the files keep their names) --------------------------
     "fixed_markup_closing_tag.yaml": E2(
-        30, "task.rate", "expected a number", "'[/x]'", at="[/x]"),
+        30, "task.rate", "expected a number", "'[/x]'", at="/x]"),
     "fixed_markup_swallowed.yaml": E2(
-        30, "task.rate", "'[bold]fast'", at="[bold]fast"),
+        30, "task.rate", "'[bold]fast'", at="fast"),
     "fixed_ruckig_extreme_limits.yaml": E2(
         33, "task.motion.s_D"),
     "fixed_active_no_work.yaml": Expect(

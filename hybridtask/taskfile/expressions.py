@@ -26,6 +26,7 @@ __all__ = [
     "MAX_LENGTH",
     "MAX_NODES",
     "RESERVED_NAMES",
+    "argument_names",
     "as_expr",
     "evaluate_constant",
     "expression_names",
@@ -411,3 +412,17 @@ def expression_names(expr: Expr) -> frozenset[str]:
     """The names an expression uses (of an expression that :func:`parse_expression` took)."""
     tree = ast.parse(_translate(expr.text)[0], mode="eval")
     return frozenset(node.id for node in ast.walk(tree) if isinstance(node, ast.Name))
+
+
+def argument_names(expr: Expr, functions: frozenset[str]) -> frozenset[str]:
+    """The names used in the arguments of calls of ``functions`` (``sin(r*s)``: r, s)."""
+    tree = ast.parse(_translate(expr.text)[0], mode="eval")
+    return frozenset(
+        inner.id
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+        and node.func.id in functions
+        for arg in node.args
+        for inner in ast.walk(arg)
+        if isinstance(inner, ast.Name)
+    )

@@ -14,6 +14,7 @@ from hybridtask.errors import Location, TaskFileError, UnknownNameError
 from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr
 from hybridtask.taskfile.loader import Document, FieldPath, load_document
 from hybridtask.taskfile.names import check_expressions, force_names
+from hybridtask.taskfile.numbers import NumberReader
 from hybridtask.taskfile.profiles import build_profile
 from hybridtask.taskfile.schema import validate_schema
 from hybridtask.taskfile.spec import (
@@ -33,6 +34,7 @@ from hybridtask.taskfile.spec import (
     TaskSection,
     Transform,
 )
+from hybridtask.taskfile.units import force_units
 
 __all__ = ["MAX_COORDINATES", "load_task", "parse_document"]
 
@@ -58,6 +60,7 @@ def parse_document(doc: Document) -> Task:
     """Build the typed task from a schema-valid document."""
     task = _Parser(doc).task()
     check_expressions(task)
+    force_units(task.environment)  # a column of force and moment entries needs its unit
     return task
 
 
@@ -69,6 +72,7 @@ class _Parser:
         self.base = doc.path.parent
         self.parameters: dict[str, float] = {}
         self.names: dict[str, str] = {}  # defined symbol -> what it is
+        self.number = NumberReader(doc, self.names)
 
     # -- helpers -----------------------------------------------------------------------------
     def loc(self, path: FieldPath) -> Location:
@@ -79,13 +83,6 @@ class _Parser:
 
     def expr(self, path: FieldPath, value: Any) -> Expr:
         return as_expr(value, self.loc(path))
-
-    def floats(self, value: Any) -> tuple[float, ...] | None:
-        if value is None:
-            return None
-        if isinstance(value, int | float):
-            return (float(value),)
-        return tuple(float(item) for item in value)
 
     def resolve(self, value: str) -> Path:
         """A path of the task file made absolute; its links are followed when it is read."""
@@ -114,8 +111,8 @@ class _Parser:
         if data.get("hybridtask") != 1 or isinstance(data.get("hybridtask"), bool):
             raise self.doc.error(("hybridtask",), "unsupported format version: expected 1")
         for name, value in data.get("parameters", {}).items():
+            self.parameters[name] = self.number(("parameters", name), value)
             self.define(("parameters", name), name, "parameter")
-            self.parameters[name] = float(value)
         parameter_locations = {n: self.key_loc(("parameters", n)) for n in self.parameters}
         robot = self.robot(data["robot"])
         environment = self.environment(data["environment"])
@@ -133,10 +130,10 @@ class _Parser:
             source=self.doc.text,
         )
 
-    def transform(self, value: dict[str, Any] | None) -> Transform:
+    def transform(self, path: FieldPath, value: dict[str, Any] | None) -> Transform:
         value = value or {}
-        xyz = tuple(float(v) for v in value.get("xyz", (0.0, 0.0, 0.0)))
-        rpy = tuple(float(v) for v in value.get("rpy", (0.0, 0.0, 0.0)))
+        xyz = self.number.vector((*path, "xyz"), value.get("xyz", [0.0, 0.0, 0.0]))
+        rpy = self.number.vector((*path, "rpy"), value.get("rpy", [0.0, 0.0, 0.0]))
         return Transform(xyz, rpy)  # type: ignore[arg-type]
 
     def robot(self, data: dict[str, Any]) -> RobotSpec:
@@ -160,15 +157,15 @@ class _Parser:
             urdf=self.resolve(data["urdf"]),
             frame=data["frame"],
             location=self.key_loc(p),
-            tool=self.transform(data.get("tool")),
-            base=self.transform(data.get("base")),
-            seed=self.floats(data.get("seed")),
-            damping=self.floats(data.get("damping")),
-            armature=self.floats(data.get("armature")),
-            effort_limit=self.floats(limits.get("effort")),
-            velocity_limit=self.floats(limits.get("velocity")),
-            position_lower=self.floats(limits.get("lower")),
-            position_upper=self.floats(limits.get("upper")),
+            tool=self.transform((*p, "tool"), data.get("tool")),
+            base=self.transform((*p, "base"), data.get("base")),
+            seed=self.number.vector((*p, "seed"), data.get("seed")),
+            damping=self.number.vector((*p, "damping"), data.get("damping"), minimum=0.0),
+            armature=self.number.vector((*p, "armature"), data.get("armature"), minimum=0.0),
+            effort_limit=self.number.vector((*p, "limits", "effort"), limits.get("effort")),
+            velocity_limit=self.number.vector((*p, "limits", "velocity"), limits.get("velocity")),
+            position_lower=self.number.vector((*p, "limits", "lower"), limits.get("lower")),
+            position_upper=self.number.vector((*p, "limits", "upper"), limits.get("upper")),
             field_locations=locations,
         )
 
@@ -191,6 +188,7 @@ class _Parser:
                     initial=self.expr((*p, "initial"), value["initial"]),
                     velocity=self.expr((*p, "velocity") if "velocity" in value else p, velocity),
                     location=self.key_loc(p),
+                    unit=value.get("unit"),
                 )
             )
         return tuple(out)
@@ -216,6 +214,7 @@ class _Parser:
             for axis, angle in item.items()
         )
         weights = data.get("weights", {})
+        columns = {**data.get("active", {}), **data.get("reaction", {})}
         return EnvironmentSpec(
             kinematic=kinematic,
             dynamic=dynamic,
@@ -228,6 +227,10 @@ class _Parser:
             weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
             weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
             location=self.key_loc(p),
+            force_units={name: c["unit"] for name, c in columns.items()
+                         if isinstance(c, dict) and "unit" in c},
+            column_locations={name: self.key_loc((*p, group, name)) for group in
+                              ("active", "reaction") for name in data.get(group, {})},
         )
 
     def optional_expr(self, path: FieldPath, value: Any) -> Expr | None:
@@ -284,10 +287,12 @@ class _Parser:
                 f"expected {expected} {group} column"
                 f"{'s' if expected != 1 else ''} ({what}), got {len(data)}",
             )
-        return {
-            name: tuple(self.expr((*p, name, i), v) for i, v in enumerate(column))
-            for name, column in data.items()
-        }
+        out = {}
+        for name, column in data.items():
+            q: FieldPath = (*p, name, "direction") if isinstance(column, dict) else (*p, name)
+            items = column["direction"] if isinstance(column, dict) else column
+            out[name] = tuple(self.expr((*q, i), v) for i, v in enumerate(items))
+        return out
 
     def force_names(self, env: EnvironmentSpec) -> list[str]:
         """Active then reaction component names (given or default); define them as symbols."""
@@ -315,26 +320,30 @@ class _Parser:
         force = self.profiles(data.get("force", {}), "force", forces, "force component")
         gains = data.get("gains", {})
         red = data.get("redundancy", {})
+        pr: FieldPath = (*p, "redundancy")
         redundancy = RedundancySpec(
             objective=red.get("objective", "min_torque"),
-            posture=self.floats(red.get("posture")),
-            posture_kp=float(red.get("kp", 50.0)),
-            posture_kd=float(red.get("kd", 10.0)),
+            posture=self.number.vector((*pr, "posture"), red.get("posture")),
+            posture_kp=self.number((*pr, "kp"), red.get("kp", 50.0), minimum=0.0),
+            posture_kd=self.number((*pr, "kd"), red.get("kd", 10.0), minimum=0.0),
             location=self.key_loc((*p, "redundancy")),
             posture_location=self.loc((*p, "redundancy", "posture")) if "posture" in red else None,
         )
         duration = data.get("duration")
+        feedback = data.get("feedback", {})
         return TaskSection(
-            rate=float(data.get("rate", _DEFAULT_RATE)),
-            duration=None if duration is None else float(duration),
+            rate=self.number((*p, "rate"), data.get("rate", _DEFAULT_RATE), above=0.0),
+            duration=None if duration is None else self.number((*p, "duration"), duration,
+                                                                above=0.0),
             motion=motion,
             force=force,
             redundancy=redundancy,
-            kp=float(gains.get("kp", _DEFAULT_KP)),
-            kd=float(gains.get("kd", _DEFAULT_KD)),
+            kp=self.number((*p, "gains", "kp"), gains.get("kp", _DEFAULT_KP), minimum=0.0),
+            kd=self.number((*p, "gains", "kd"), gains.get("kd", _DEFAULT_KD), minimum=0.0),
             location=self.key_loc(p),
             timing_location=self.loc((*p, "rate")) if "rate" in data else self.key_loc(p),
-            feedback=FeedbackSpec(**{k: float(v) for k, v in data.get("feedback", {}).items()}),
+            feedback=FeedbackSpec(**{k: self.number((*p, "feedback", k), v, minimum=0.0)
+                                     for k, v in feedback.items()}),
         )
 
     def profiles(
@@ -345,12 +354,13 @@ class _Parser:
             path: FieldPath = ("task", group, name)
             if name not in valid:
                 raise UnknownNameError(self.key_loc(path), kind, name, valid)
-            out[name] = build_profile(self.doc, path, name, value)
+            out[name] = build_profile(self.doc, path, name, value, self.number)
         return out
 
     def checks(self, data: dict[str, Any]) -> ChecksSpec:
         p: FieldPath = ("checks",)
-        tolerances = {name: float(v) for name, v in data.get("tolerances", {}).items()}
+        tolerances = {name: self.number((*p, "tolerances", name), v, minimum=0.0)
+                      for name, v in data.get("tolerances", {}).items()}
         constraints: list[ConstraintSpec] = []
         seen: dict[str, int] = {}
         for i, item in enumerate(data.get("constraints", [])):

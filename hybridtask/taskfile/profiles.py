@@ -12,6 +12,7 @@ from hybridtask.errors import Location, TaskFileError
 from hybridtask.inputs import read_input
 from hybridtask.taskfile.expressions import as_expr
 from hybridtask.taskfile.loader import Document, FieldPath, format_path
+from hybridtask.taskfile.numbers import NumberReader
 from hybridtask.taskfile.spec import ProfileSpec
 
 __all__ = ["MAX_CSV_BYTES", "build_profile", "read_csv_table"]
@@ -19,8 +20,10 @@ __all__ = ["MAX_CSV_BYTES", "build_profile", "read_csv_table"]
 MAX_CSV_BYTES = 4 << 20  # about 200,000 rows; 35 bytes of memory per byte read
 
 
-def build_profile(doc: Document, path: FieldPath, name: str, data: dict[str, Any]) -> ProfileSpec:
-    """The :class:`ProfileSpec` of the (schema-valid) profile ``data`` at ``path``."""
+def build_profile(doc: Document, path: FieldPath, name: str, data: dict[str, Any],
+                  number: NumberReader) -> ProfileSpec:
+    """The :class:`ProfileSpec` of the (schema-valid) profile ``data`` at ``path``; its
+    numbers (times, limits, samples) are read by ``number``."""
     fields = {key: doc.location((*path, key)) for key in data}
     location = doc.key_location(path)
     if "waypoints" in data:
@@ -28,19 +31,25 @@ def build_profile(doc: Document, path: FieldPath, name: str, data: dict[str, Any
             as_expr(v, doc.location((*path, "waypoints", i)))
             for i, v in enumerate(data["waypoints"])
         )
-        times = _times(doc, path, data.get("times"), len(waypoints), fields)
+        times = _times(doc, path, number.vector((*path, "times"), data.get("times")),
+                       len(waypoints), fields)
+
+        def limit(key: str) -> float | None:
+            return None if data.get(key) is None else number((*path, key), data[key], above=0.0)
+
         return ProfileSpec(
             name,
             location,
             waypoints=waypoints,
             times=times,
-            max_velocity=_optional_float(data.get("max_velocity")),
-            max_acceleration=_optional_float(data.get("max_acceleration")),
-            max_jerk=_optional_float(data.get("max_jerk")),
+            max_velocity=limit("max_velocity"),
+            max_acceleration=limit("max_acceleration"),
+            max_jerk=limit("max_jerk"),
             field_locations=fields,
         )
     if "samples" in data:
-        rows = tuple((float(t), float(v)) for t, v in data["samples"])
+        rows = tuple((number((*path, "samples", i, 0), t), number((*path, "samples", i, 1), v))
+                     for i, (t, v) in enumerate(data["samples"]))
         where = [doc.location((*path, "samples", i)) for i in range(len(rows))]
         _check_table(rows, where)
         fields.update({f"samples[{i}]": loc for i, loc in enumerate(where)})
@@ -51,14 +60,10 @@ def build_profile(doc: Document, path: FieldPath, name: str, data: dict[str, Any
     return ProfileSpec(name, location, samples=rows, csv=csv_path, field_locations=fields)
 
 
-def _optional_float(value: Any) -> float | None:
-    return None if value is None else float(value)
-
-
 def _times(
     doc: Document,
     path: FieldPath,
-    times: list[float] | None,
+    times: tuple[float, ...] | None,
     count: int,
     fields: dict[str, Location],
 ) -> tuple[float, ...] | None:

@@ -75,12 +75,14 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class CoordinateSpec:
-    """One environment coordinate s_i, its initial value and rate."""
+    """One environment coordinate s_i, its initial value and rate, and its unit if given
+    (``rad`` | ``m``; default: :func:`hybridtask.taskfile.units.coordinate_units`)."""
 
     name: str
     initial: Expr
     velocity: Expr
     location: Location
+    unit: str | None = None
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,8 @@ class EnvironmentSpec:
     weight_linear: Expr | None  # W = diag(w_lin I₃, w_ang I₃)
     weight_angular: Expr | None
     location: Location
+    force_units: dict[str, str] = field(default_factory=dict)  # given units: N | Nm, by column
+    column_locations: dict[str, Location] = field(default_factory=dict, compare=False)
 
 
 @dataclass(frozen=True)
