@@ -145,6 +145,13 @@ EXPECT: dict[str, Expect] = {
     "parse_duplicate_constraint.yaml": E2(39, "checks.constraints[1].name",
                                           "duplicate constraint name 'pushing'",
                                           at="pushing"),
+    "parse_old_tracking_tolerance.yaml": E2(37, "checks.tolerances.s_tracking",
+                                            "'s_tracking' is split by unit",
+                                            "s_tracking_rad or s_tracking_m", at="s_tracking"),
+    "parse_parameter_in_tool_rpy.yaml": E2(8, "robot.tool.rpy[1]", "constant expression",
+                                           "cannot use the parameter 'r'", "--set", at="r\""),
+    "parse_mixed_column_no_unit.yaml": E2(24, "environment.reaction.f_c",
+                                          "force and moment entries", "unit: N", at="f_c"),
     "parse_reserved_parameter.yaml": E2(4, "parameters.pi", "'pi' is reserved", at="pi: 3.0"),
     # -- robot -------------------------------------------------------------------------------
     "robot_unknown_frame.yaml": E2(7, "robot.frame", "unknown frame 'tool9'",

@@ -5,7 +5,7 @@ codes, what is printed, and the MCAP file read back with the CRC-validating read
 
 Runtime: the built-in tasks are compiled at ``--rate 250`` (a quarter of their samples).
 At 250 Hz the discrete closed loop's O(h²) tracking error and energy-balance residual exceed
-the tolerances tuned for 1 kHz (1e-6), so those copies relax ``s_tracking`` and the energy
+the tolerances tuned for 1 kHz (1e-6), so those copies relax ``s_tracking_*`` and the energy
 balances (and only those); two tasks are also compiled unchanged at their own rate. The
 other tests use the shortened tasks in ``tests/data/compile_cli/``.
 """
@@ -45,8 +45,8 @@ BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
           "/task/desired", "/checks")
 #: Tolerances relaxed for the 250 Hz copies of the built-in tasks (see the module docstring).
-RELAXED_AT_250_HZ = {"s_tracking": 1e-4, "energy_balance_robot": 1e-5,
-                     "energy_balance_environment": 1e-5}
+RELAXED_AT_250_HZ = {"s_tracking_rad": 1e-4, "s_tracking_m": 1e-4,
+                     "energy_balance_robot": 1e-5, "energy_balance_environment": 1e-5}
 NS = 1_000_000_000
 
 

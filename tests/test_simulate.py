@@ -177,7 +177,7 @@ def test_nominal_simulation_reproduces_compile_with_fourth_order(
 
 
 def test_nominal_simulation_tracks_the_desired_motion(convergence: Convergence) -> None:
-    # compile tracks s_des to its s_tracking tolerance 1e-6 rad (SPEC §10) and simulate
+    # compile tracks s_des to its s_tracking_rad tolerance 1e-6 rad (SPEC §10) and simulate
     # reproduces compile to ≤ 1e-6 rad (above): so |s − s_des| ≤ 2e-6 rad; λ_R (desired 0)
     # to 1e-6 N likewise; every simulate check passes.
     r = convergence.results[1000]
@@ -217,7 +217,7 @@ def test_feedforward_drifts_on_a_perturbed_plant(perturbed) -> None:
     MEASURED["2. feedforward ‖s − s_des‖∞ [rad]"] = motion_error(ff)
     MEASURED["2. feedforward ‖λ_R − λ_R,des‖∞ [N]"] = force_error(ff)
     assert motion_error(ff) > 0.1
-    assert not check(ff, "sim_s_tracking").passed
+    assert not check(ff, "sim_s_tracking_rad").passed
 
 
 def test_hybrid_tracks_on_a_perturbed_plant(perturbed) -> None:
@@ -233,7 +233,8 @@ def test_hybrid_tracks_on_a_perturbed_plant(perturbed) -> None:
     MEASURED["2. feedforward / hybrid factor"] = motion_error(ff) / motion_error(hy)
     assert motion_error(hy) <= 1e-2
     assert force_error(hy) <= 0.5
-    assert check(hy, "sim_lambda_tracking").passed
+    assert check(hy, "sim_lambda_tracking_N").passed
+    assert check(hy, "sim_lambda_tracking_Nm").passed
     assert motion_error(ff) >= 100 * motion_error(hy)
 
 
@@ -623,7 +624,7 @@ def test_cli_perturbed_plant_fails_a_tracking_check(tmp_path) -> None:
     summary = json.loads(res.stdout)
     assert summary["passed"] is False
     assert summary["perturbation"] == pytest.approx({"I_c": 0.036, "m_c": 1.2})
-    s_check = check(summary, "sim_s_tracking")
+    s_check = check(summary, "sim_s_tracking_rad")
     assert s_check["passed"] is False and s_check["value"] > s_check["tolerance"]
     assert (tmp_path / "report.html").exists()  # the report is written for a failed run too
 

@@ -149,12 +149,13 @@ class _CompileRun:
         self.system, self.profiles, self.tracker, self.output = system, profiles, tracker, output
         n = system.robot.n
         self.peak, self.peak_t = np.zeros(n), np.zeros(n)
-        self.lam_scale = _force_scale(profiles)
         self.energy: _EnergyAccount | None = None
         self.writer: McapLogWriter | None = None
         self.last: State | None = None  # the state at the last sample
         self.samples = 0
         self.context = check_context(system, profiles)
+        self.lam_scale = _force_scales(profiles, system.environment.force_names,
+                                       self.context.tracking.lambda_units)
 
     def add(self, block: CompiledBlock) -> None:
         """Account for a block of samples (and stream it to the log)."""
@@ -173,8 +174,8 @@ class _CompileRun:
         for check in SAMPLE_CHECKS:
             for name in check.names(context):
                 values = block.checks[name]
-                if name == "lambda_tracking":
-                    values = values / self.lam_scale
+                if name in self.lam_scale:
+                    values = values / self.lam_scale[name]
                 self.tracker.update_many(name, values, block.t, functools.partial(
                     check.detail, block, context))
         self.energy.add_many(block.works())
@@ -279,11 +280,17 @@ def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...]
     return writer.__enter__()
 
 
-def _force_scale(profiles: TaskProfiles) -> float:
-    """max(1, max |λ_des|) over the force profiles [N or N·m]: the scale of λ tracking."""
+def _force_scales(profiles: TaskProfiles, names: tuple[str, ...], units: tuple[str, ...]
+                  ) -> dict[str, float]:
+    """max(1, max |λ_des|) over the force profiles of each unit [N, N·m]: the scale of λ
+    tracking, by check name (``lambda_tracking_N``, ``lambda_tracking_Nm``)."""
     times = np.linspace(0.0, profiles.duration, min(profiles.samples, 2001))
-    peaks = [float(np.max(np.abs(p.values(times)[:, 0]))) for p in profiles.force.values()]
-    return max([1.0, *peaks])
+    unit_of = dict(zip(names, units, strict=True))
+    peaks = {name: float(np.max(np.abs(p.values(times)[:, 0])))
+             for name, p in profiles.force.items()}
+    return {f"lambda_tracking_{unit}": max([1.0, *(v for n, v in peaks.items()
+                                                   if unit_of[n] == unit)])
+            for unit in dict.fromkeys(units)}
 
 
 def desired_names(system: ContactSystem) -> tuple[str, ...]:

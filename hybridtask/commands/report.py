@@ -35,6 +35,7 @@ from hybridtask.outputs import (
     make_folder,
     plan_output,
 )
+from hybridtask.run.checks import CATALOGUE
 
 __all__ = [
     "PLOT_SIZE",
@@ -190,8 +191,10 @@ def _html(r: SimulationResult, summary: dict[str, object], pngs: dict[str, Path]
     rows = []
     for c in r.checks:
         ok = "pass" if c.passed else "FAIL"
+        unit = CATALOGUE[c.name.split(".")[0]].unit
         rows.append(f"<tr class='{ok}'><td>{esc(c.name)}</td><td>{c.value:.4g}</td>"
                     f"<td>{'≤' if c.bound == 'max' else '≥'} {c.tolerance:.3g}</td>"
+                    f"<td>{esc(unit) or '—'}</td>"
                     f"<td>{'' if c.time is None else f'{c.time:.3f}'}</td><td>{ok}</td>"
                     f"<td>{esc(c.detail)}</td></tr>")
     track = "".join(f"<tr><td>{esc(k)}</td><td>{v['max']:.4g}</td><td>{v['rms']:.4g}</td></tr>"
@@ -224,7 +227,8 @@ plant perturbation: {esc(perturb)}; simulated in {r.elapsed:.2f} s.</p>
 {track}</table>
 <h2>Torques</h2><table><tr><th>joint</th><th>peak |u| [N·m]</th><th>limit</th><th>of limit</th>
 </tr>{torques}</table>
-<h2>Checks</h2><table><tr><th>check</th><th>worst</th><th>tolerance</th><th>at t [s]</th>
+<h2>Checks</h2><table><tr><th>check</th><th>worst</th><th>tolerance</th><th>unit</th>
+<th>at t [s]</th>
 <th></th><th>detail</th></tr>{''.join(rows)}</table>
 <h2>Plots</h2>{images}
 </body></html>

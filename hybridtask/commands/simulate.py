@@ -47,6 +47,7 @@ from hybridtask.run.reference import (
     retimed,
     task_profiles,
 )
+from hybridtask.run.sample_checks import tracking
 from hybridtask.run.state import State
 from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
@@ -306,6 +307,7 @@ class _Record:
         self.motion_driven = np.concatenate((np.ones(env.k, dtype=bool), profiles.motion_mask))
         self.force_driven = np.concatenate((~profiles.motion_mask,
                                             np.ones(6 - env.e, dtype=bool)))
+        self.tracking = tracking(nominal, profiles.motion_mask)
         self.work = np.zeros(4)
         self.abs_contact = self.abs_input = 0.0
         self.E0 = plant.system.energies(*plant.x0)
@@ -340,10 +342,8 @@ class _Record:
             "coupling_residual": coupling,
             "velocity_residual": velocity,
             "torque_limit_ratio": float(np.max(np.abs(u) / robot.effort_limit)),
-            "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[self.motion_driven],
-                                           initial=0.0)),
-            "sim_lambda_tracking": float(np.max(np.abs(lam - np.nan_to_num(lam_des))[
-                self.force_driven], initial=0.0)),
+            **{name: float(v[0]) for name, v in self.tracking.errors(
+                (x.s - ref.s)[None], (lam - np.nan_to_num(lam_des))[None], "sim_").items()},
         }
         self.pending.append((ref.t, checks))
         if len(self.pending) >= BLOCK:

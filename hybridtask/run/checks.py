@@ -17,10 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.errors import Location, UnknownNameError
+from hybridtask.errors import Location, TaskFileError, UnknownNameError
 
 __all__ = [
     "CATALOGUE",
+    "SPLIT_BY_UNIT",
     "CheckDefinition",
     "CheckResult",
     "CheckTracker",
@@ -77,12 +78,21 @@ CATALOGUE: dict[str, CheckDefinition] = dict([
     _d("qp_equality_residual", "max", 1e-8, "m/s², rad/s²", "‖J B⁻¹ u − rhs‖ of (33)/(39)"),
     _d("torque_limit_ratio", "max", 1.0, "", "max |u_i| / effort limit_i"),
     _d("velocity_limit_ratio", "max", 1.0, "", "max |q̇_i| / velocity limit_i"),
-    _d("s_tracking", "max", 1e-6, "m or rad", "max |s − s_des| over motion-driven coordinates"),
-    _d("lambda_tracking", "max", 1e-6, "", "max |λ − λ_des| / max(1, max |λ_des|) of driven λ"),
-    _d("sim_s_tracking", "max", 1e-3, "m or rad",
-       "simulate: max |s − s_des| over motion-driven coordinates"),
-    _d("sim_lambda_tracking", "max", 0.5, "N or N·m",
-       "simulate: max |λ − λ_des| over force-driven λ_A and λ_R"),
+    _d("s_tracking_rad", "max", 1e-6, "rad",
+       "max |s − s_des| over the motion-driven coordinates in rad"),
+    _d("s_tracking_m", "max", 1e-6, "m", "max |s − s_des| over the motion-driven coordinates in m"),
+    _d("lambda_tracking_N", "max", 1e-6, "",
+       "max |λ − λ_des| / max(1 N, max |λ_des|) over the driven λ in N (forces)"),
+    _d("lambda_tracking_Nm", "max", 1e-6, "",
+       "max |λ − λ_des| / max(1 N·m, max |λ_des|) over the driven λ in N·m (moments)"),
+    _d("sim_s_tracking_rad", "max", 1e-3, "rad",
+       "simulate: max |s − s_des| over the motion-driven coordinates in rad"),
+    _d("sim_s_tracking_m", "max", 1e-3, "m",
+       "simulate: max |s − s_des| over the motion-driven coordinates in m"),
+    _d("sim_lambda_tracking_N", "max", 0.5, "N",
+       "simulate: max |λ − λ_des| over the force-driven λ_A and the λ_R in N"),
+    _d("sim_lambda_tracking_Nm", "max", 0.5, "N·m",
+       "simulate: max |λ − λ_des| over the force-driven λ_A and the λ_R in N·m"),
     _d("energy_balance_robot", "max", 1e-6, "",
        "|∫uᵀq̇ − ΔE_robot − ∫q̇ᵀDq̇ − ∫vᵀF| / ∫|vᵀF| + ∫|uᵀq̇| (docs/model.md#energy-balance)"),
     _d("energy_balance_environment", "max", 1e-6, "",
@@ -125,14 +135,25 @@ class CheckResult:
                 "first_failure": num(self.first_failure), "detail": self.detail}
 
 
+#: checks split by unit (docs/task-format.md#units): the old name -> the new ones
+SPLIT_BY_UNIT: dict[str, tuple[str, ...]] = {
+    old: tuple(name for name in CATALOGUE if name.startswith(f"{old}_"))
+    for old in ("s_tracking", "lambda_tracking", "sim_s_tracking", "sim_lambda_tracking")
+}
+
+
 def check_tolerances(
     overrides: Mapping[str, float], locations: Mapping[str, Location], constraint_names: list[str],
 ) -> dict[str, float]:
-    """Default tolerances with the task file's overrides; unknown names are an error."""
+    """Default tolerances with the task file's overrides; unknown names are an error, and so
+    are the names of the checks split by unit (:data:`SPLIT_BY_UNIT`)."""
     tolerances = {name: c.tolerance for name, c in CATALOGUE.items()}
     for name in constraint_names:
         tolerances[f"constraint.{name}"] = CATALOGUE["constraint"].tolerance
     for name, value in overrides.items():
+        if name in SPLIT_BY_UNIT:
+            raise TaskFileError(locations.get(name), f"the check '{name}' is split by unit: "
+                                f"give the tolerance of {' or '.join(SPLIT_BY_UNIT[name])}")
         if name not in tolerances:
             raise UnknownNameError(locations.get(name), "check", name, tolerances)
         tolerances[name] = float(value)

@@ -9,6 +9,7 @@ samples, as arrays. Adding a per-sample check is one class here and one line in
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -18,16 +19,65 @@ from numpy.typing import NDArray
 from hybridtask.model.constraints import ContactConstraints
 from hybridtask.model.robot import RobotModel
 from hybridtask.run.checks import CATALOGUE, CheckDefinition, conditioning_each, coupling_residuals
+from hybridtask.taskfile.units import COORDINATE_UNITS, FORCE_UNITS, coordinate_units, force_units
 
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
     from hybridtask.run.blocks import CompiledBlock
     from hybridtask.run.reference import TaskProfiles
 
-__all__ = ["SAMPLE_CHECKS", "CheckContext", "SampleCheck", "check_context",
-           "sample_check_names"]
+__all__ = ["SAMPLE_CHECKS", "CheckContext", "SampleCheck", "Tracking", "check_context",
+           "sample_check_names", "tracking"]
 
 Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """What the tracking checks compare, and the unit of each (docs/task-format.md#units):
+    the coordinates of s tracked by motion (s_K and the motion-driven s_D), the λ
+    components driven (the force-driven λ_A and every λ_R)."""
+
+    s_mask: NDArray[np.bool_]  # (e,)
+    s_units: tuple[str, ...]  # rad | m, of every coordinate
+    lambda_mask: NDArray[np.bool_]  # (d + 6 − e,)
+    lambda_units: tuple[str, ...]  # N | Nm, of every λ component
+
+    @functools.cached_property
+    def _columns(self) -> tuple[tuple[str, bool, list[int]], ...]:
+        """(name without prefix, of s (else of λ), tracked columns) of each check, in the
+        order of the units, only the units present."""
+        out = []
+        for is_s, mask, units, order in ((True, self.s_mask, self.s_units, COORDINATE_UNITS),
+                                         (False, self.lambda_mask, self.lambda_units,
+                                          FORCE_UNITS)):
+            for unit in order:
+                columns = [j for j, u in enumerate(units) if u == unit and mask[j]]
+                if columns:
+                    out.append((f"{'s' if is_s else 'lambda'}_tracking_{unit}", is_s, columns))
+        return tuple(out)
+
+    def names(self, prefix: str = "") -> tuple[str, ...]:
+        """The names of the tracking checks, e.g. ``s_tracking_rad``, ``lambda_tracking_N``."""
+        return tuple(prefix + name for name, _, _ in self._columns)
+
+    def errors(self, s_error: Array, lambda_error: Array, prefix: str = ""
+               ) -> dict[str, Array]:
+        """max |error| over the tracked columns of each unit, by check name, of N samples:
+        ``s_error`` (N, e) [rad, m], ``lambda_error`` (N, d + 6 − e) [N, N·m]."""
+        return {prefix + name: np.max(np.abs((s_error if is_s else lambda_error)[:, columns]),
+                                      axis=1)
+                for name, is_s, columns in self._columns}
+
+
+def tracking(system: ContactSystem, motion_mask: NDArray[np.bool_]) -> Tracking:
+    """The tracking checks' columns and units for a system driven by ``motion_mask``."""
+    env = system.environment
+    spec = system.task.environment
+    return Tracking(np.concatenate((np.ones(env.k, dtype=bool), motion_mask)),
+                    coordinate_units(spec),
+                    np.concatenate((~motion_mask, np.ones(6 - env.e, dtype=bool))),
+                    force_units(spec, env.reaction_selection))
 
 
 @dataclass(frozen=True)
@@ -41,6 +91,7 @@ class CheckContext:
     constraints: ContactConstraints
     names_D: tuple[str, ...]
     reactions: int  # 6 − e
+    tracking: Tracking
 
 
 def check_context(system: ContactSystem, profiles: TaskProfiles) -> CheckContext:
@@ -49,7 +100,7 @@ def check_context(system: ContactSystem, profiles: TaskProfiles) -> CheckContext
     return CheckContext(system.robot, np.concatenate((np.ones(env.k, dtype=bool), mask)), ~mask,
                         tuple(j for j, m in enumerate(profiles.modes) if m == "both"),
                         ContactConstraints(system.task.checks.constraints, env), env.names_D,
-                        6 - env.e)
+                        6 - env.e, tracking(system, mask))
 
 
 class SampleCheck:
@@ -157,26 +208,21 @@ class JointLimitMargin(SampleCheck):
         return f"joint {robot.joint_names[j]}"
 
 
-class STracking(SampleCheck):
-    name = "s_tracking"
+class TrackingErrors(SampleCheck):
+    """max |s − s_des| [rad, m] of the tracked coordinates and |λ − λ_des| [N, N·m] of the
+    driven λ, by unit (:class:`Tracking`; the tracker divides λ's by the force scale)."""
 
-    def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        error = np.abs(block.start["s"] - block.reference.s)[:, context.tracked_s]
-        return {self.name: np.max(error, axis=1, initial=0.0)}
+    name = "s_tracking_rad"
 
-
-class LambdaTracking(SampleCheck):
-    """|λ − λ_des| [N or N·m] of the driven λ (the tracker divides it by the force scale)."""
-
-    name = "lambda_tracking"
+    def names(self, context: CheckContext) -> tuple[str, ...]:
+        return context.tracking.names()
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
         d = len(context.force_driven)
         lam = block.step["lambda"]
-        error = np.hstack((
-            (lam[:, :d] - block.lambda_profile)[:, context.force_driven],
-            lam[:, d:] - block.reference.lambda_R))
-        return {self.name: np.max(np.abs(error), axis=1, initial=0.0)}
+        lam_error = np.hstack((lam[:, :d] - block.lambda_profile,
+                               lam[:, d:] - block.reference.lambda_R))
+        return context.tracking.errors(block.start["s"] - block.reference.s, lam_error)
 
 
 class ModeMismatch(SampleCheck):
@@ -227,8 +273,8 @@ class ContactConstraintMargins(SampleCheck):
 #: Every per-sample check, in the order they are logged on /checks.
 SAMPLE_CHECKS: tuple[SampleCheck, ...] = (
     CouplingResidual(), VelocityResidual(), QPSolved(), QPEqualityResidual(),
-    TorqueLimitRatio(), VelocityLimitRatio(), JointLimitMargin(), STracking(),
-    LambdaTracking(), Conditioning(), ModeMismatch(), ContactConstraintMargins(),
+    TorqueLimitRatio(), VelocityLimitRatio(), JointLimitMargin(), TrackingErrors(),
+    Conditioning(), ModeMismatch(), ContactConstraintMargins(),
 )
 
 

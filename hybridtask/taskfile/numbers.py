@@ -16,7 +16,7 @@ from typing import Any
 
 from hybridtask.errors import ExpressionError, TaskFileError, UnknownNameError
 from hybridtask.taskfile.expressions import as_expr, evaluate_constant
-from hybridtask.taskfile.loader import Document, FieldPath, format_path
+from hybridtask.taskfile.loader import Document, FieldPath
 
 __all__ = ["NumberReader"]
 
@@ -56,10 +56,10 @@ class NumberReader:
                                     f"got {text!r}: {e.reason}") from e
             raise ExpressionError(
                 e.location,
-                f"{format_path(path)} takes a constant expression (numbers, pi, + - * / ^ and "
-                f"functions) and cannot use {what}: it is evaluated once when the task is "
-                "read, so it could not follow a parameter changed by simulate's --set/--scale; "
-                "only the environment's expressions and the waypoints may use parameters",
+                f"expected a constant expression (numbers, pi, + - * / ^ and functions), "
+                f"which cannot use {what}: this field is evaluated once when the task is read, "
+                "so it could not follow a parameter changed by simulate's --set/--scale; only "
+                "the environment's expressions and the waypoints may use parameters",
             ) from e
         except ExpressionError as e:
             raise ExpressionError(e.location, f"expected a number or a constant expression, "

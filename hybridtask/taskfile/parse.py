@@ -110,9 +110,10 @@ class _Parser:
         data = self.doc.data
         if data.get("hybridtask") != 1 or isinstance(data.get("hybridtask"), bool):
             raise self.doc.error(("hybridtask",), "unsupported format version: expected 1")
+        for name in data.get("parameters", {}):
+            self.define(("parameters", name), name, "parameter")
         for name, value in data.get("parameters", {}).items():
             self.parameters[name] = self.number(("parameters", name), value)
-            self.define(("parameters", name), name, "parameter")
         parameter_locations = {n: self.key_loc(("parameters", n)) for n in self.parameters}
         robot = self.robot(data["robot"])
         environment = self.environment(data["environment"])
