@@ -44,7 +44,7 @@ class Tracking:
     lambda_units: tuple[str, ...]  # N | Nm, of every λ component
 
     @functools.cached_property
-    def _columns(self) -> tuple[tuple[str, bool, list[int]], ...]:
+    def _columns(self) -> tuple[tuple[str, bool, NDArray[np.intp]], ...]:
         """(name without prefix, of s (else of λ), tracked columns) of each check, in the
         order of the units, only the units present."""
         out = []
@@ -54,7 +54,8 @@ class Tracking:
             for unit in order:
                 columns = [j for j, u in enumerate(units) if u == unit and mask[j]]
                 if columns:
-                    out.append((f"{'s' if is_s else 'lambda'}_tracking_{unit}", is_s, columns))
+                    out.append((f"{'s' if is_s else 'lambda'}_tracking_{unit}", is_s,
+                                np.array(columns, dtype=np.intp)))
         return tuple(out)
 
     def names(self, prefix: str = "") -> tuple[str, ...]:
@@ -65,8 +66,8 @@ class Tracking:
                ) -> dict[str, Array]:
         """max |error| over the tracked columns of each unit, by check name, of N samples:
         ``s_error`` (N, e) [rad, m], ``lambda_error`` (N, d + 6 − e) [N, N·m]."""
-        return {prefix + name: np.max(np.abs((s_error if is_s else lambda_error)[:, columns]),
-                                      axis=1)
+        s_abs, lambda_abs = np.abs(s_error), np.abs(lambda_error)
+        return {prefix + name: (s_abs if is_s else lambda_abs)[:, columns].max(axis=1)
                 for name, is_s, columns in self._columns}
 
 
