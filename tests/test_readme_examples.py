@@ -39,8 +39,8 @@ def test_on_the_perturbed_plant_hybrid_tracks_and_feedforward_does_not(perturbed
     hybrid, feedforward = perturbed["hybrid"], perturbed["feedforward"]
     assert hybrid["code"] == 0, [c for c in hybrid["checks"] if not c["passed"]]
     assert feedforward["code"] == 1
-    tracked = _check(hybrid, "sim_s_tracking")
-    drifted = _check(feedforward, "sim_s_tracking")
+    tracked = _check(hybrid, "sim_s_tracking_rad")
+    drifted = _check(feedforward, "sim_s_tracking_rad")
     assert tracked["passed"] and tracked["value"] < 1e-3
     assert not drifted["passed"] and drifted["value"] > 1.0  # the crank misses the top
     assert drifted["value"] > 1000 * tracked["value"]
