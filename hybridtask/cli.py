@@ -186,6 +186,8 @@ def render_validation(report: ValidationReport) -> None:
     out.print(f"duration {report.duration:g} s at {report.rate:g} Hz ({report.samples} samples)")
     out.print(f"q0 = {np.array2string(report.q0, precision=4, separator=', ')} "
               f"(IK residual {report.ik_residual:.2e})")
+    if not report.ik.converged or report.ik.start != "seed":
+        out.print(_text(f"IK: {report.ik.summary()}"))
     out.print(f"σ(J) = {np.array2string(report.singular_values_J, precision=4, separator=', ')}"
               f"   σ_min(JᵀY_R) = {_fmt(report.sigma_min_JtYR)}   cond(Q) = "
               f"{_fmt(report.cond_Q)}")

@@ -28,6 +28,7 @@ from hybridtask.model.environment import (
     EnvironmentModel,
     EnvironmentTerms,
 )
+from hybridtask.model.inverse_kinematics import IKReport
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import raise_if_interrupted
 from hybridtask.run.checks import (
@@ -83,6 +84,7 @@ class ValidationReport:
     sigma_min_JtYR: float
     cond_Q: float
     ik_residual: float
+    ik: IKReport  # how q₀ was found, or how far off an unreachable Γ(s₀) is
     checks: list[CheckResult]
     elapsed: float  # [s]
     warnings: list[str] = field(default_factory=list)
@@ -111,7 +113,7 @@ class ValidationReport:
             "Y_R": self.Y_R.tolist(), "Y_A": self.Y_A.tolist(),
             "singular_values_J": self.singular_values_J.tolist(),
             "sigma_min_JtYR": num(self.sigma_min_JtYR), "cond_Q": num(self.cond_Q),
-            "ik_residual": self.ik_residual, "elapsed": self.elapsed,
+            "ik_residual": self.ik_residual, "ik": self.ik.to_dict(), "elapsed": self.elapsed,
             "checks": [c.to_dict() for c in self.checks], "warnings": self.warnings,
         }
 
@@ -348,8 +350,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
                                   [c.name for c in task.checks.constraints])
     tracker = CheckTracker(tolerances)
     init = system.initial_state()
-    tracker.update("ik_residual", init.ik_residual, 0.0,
-                   f"seed {np.round(init.seed, 4).tolist()}, {init.ik_iterations} iterations")
+    tracker.update("ik_residual", init.ik_residual, 0.0, init.ik.summary())
     terms = system.terms(init.q, init.qdot, init.s, init.sdot)
     rt, et = terms.robot, terms.env
     tracker.update("initial_velocity_residual", init.velocity_residual, 0.0)
@@ -385,6 +386,6 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS) -> V
         q0=init.q, s0=init.s, T=et.T, Y_R=et.Y_R, Y_A=et.Y_A,
         singular_values_J=np.asarray(np.linalg.svd(rt.J, compute_uv=False), dtype=np.float64),
         sigma_min_JtYR=at_s0.get("sigma_min_JtYR", math.inf), cond_Q=at_s0["cond_Q"],
-        ik_residual=init.ik_residual,
+        ik_residual=init.ik_residual, ik=init.ik,
         checks=tracker.results(), elapsed=time.perf_counter() - start,
     )

@@ -6,9 +6,8 @@ C (a URDF frame plus a fixed tool offset) and evaluates the terms of the robot d
     B(q) q̈ + n(q, q̇) = u − Jᵀ(q) F,    n = Coriolis/centrifugal + gravity + D q̇,
 
 with J the ``LOCAL_WORLD_ALIGNED`` frame Jacobian of C (linear rows first) and J̇q̇ the
-*classical* acceleration of C at q̈ = 0. It also solves the initial inverse kinematics
-k(q) = Γ(s₀) on the full 6-D pose (log-SE(3) error) by damped least squares within the
-joint limits.
+*classical* acceleration of C at q̈ = 0. Its inverse kinematics k(q) = Γ(s₀) on the full 6-D
+pose is :mod:`hybridtask.model.inverse_kinematics`.
 
 Only revolute and prismatic joints (nq = nv = 1 each) are supported.
 """
@@ -29,6 +28,14 @@ from numpy.typing import ArrayLike, NDArray
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
 from hybridtask.inputs import read_input
 from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.inverse_kinematics import (
+    IKReport,
+    IKResult,
+    gauss_newton,
+    levenberg_marquardt,
+    multi_start,
+    pose_error,
+)
 from hybridtask.model.robot_terms import compiled_function, placed_poses_function
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
@@ -37,6 +44,7 @@ __all__ = [
     "MAX_PLACEMENT_M",
     "MAX_URDF_BYTES",
     "MAX_URDF_JOINTS",
+    "IKReport",
     "IKResult",
     "RobotModel",
     "RobotTerms",
@@ -107,23 +115,6 @@ class RobotTerms:
     J: NDArray[np.float64]
     Jdot_qdot: NDArray[np.float64]
     pose: pin.SE3
-
-
-@dataclass(frozen=True, slots=True)
-class IKResult:
-    """Outcome of :meth:`RobotModel.inverse_kinematics`.
-
-    Attributes:
-        q: final configuration, within the joint limits [rad, m].
-        residual: ‖log₆(k(q)⁻¹ target)‖ at ``q`` [mixed: m and rad].
-        iterations: damped least-squares iterations performed.
-        converged: whether ``residual`` reached the tolerance.
-    """
-
-    q: NDArray[np.float64]
-    residual: float
-    iterations: int
-    converged: bool
 
 
 def _readonly(array: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -783,20 +774,8 @@ class RobotModel:
         Restores the coupling (11) after an integration step moved q slightly off it.
         Returns (q, residual ‖log₆(k(q)⁻¹ target)‖).
         """
-        model, data, fid = self._model, self._data, self._frame_id
-        q = self._vec(q, "q").copy()
-        error, error_pose = self._pose_error(q, target)
-        residual = float(np.linalg.norm(error))
-        for _ in range(max_iter):
-            if residual <= tol:
-                break
-            pin.computeJointJacobians(model, data, q)
-            Je = -pin.Jlog6(error_pose.inverse()) @ pin.getFrameJacobian(model, data, fid, _LOCAL)
-            step, *_ = np.linalg.lstsq(Je, -error, rcond=None)
-            q += step
-            error, error_pose = self._pose_error(q, target)
-            residual = float(np.linalg.norm(error))
-        return q, residual
+        return gauss_newton(self._model, self._data, self._frame_id, self._vec(q, "q"), target,
+                            tol=tol, max_iter=max_iter)
 
     def clip(self, q: ArrayLike) -> NDArray[np.float64]:
         """q clipped into [lower, upper] [rad, m]."""
@@ -804,46 +783,10 @@ class RobotModel:
 
     # ------------------------------------------------------------------ inverse kinematics
 
-    def _pose_error(
-        self, q: NDArray[np.float64], target: pin.SE3
-    ) -> tuple[NDArray[np.float64], pin.SE3]:
-        pin.forwardKinematics(self._model, self._data, q)
-        current = pin.updateFramePlacement(self._model, self._data, self._frame_id)
-        error_pose = current.actInv(target)  # k(q)⁻¹ target
-        return pin.log6(error_pose).vector, error_pose
-
     def pose_residual(self, q: ArrayLike, target: pin.SE3) -> float:
         """‖log₆(k(q)⁻¹ target)‖ [mixed: m and rad]."""
-        error, _ = self._pose_error(self._vec(q, "q"), target)
+        error, _ = pose_error(self._model, self._data, self._frame_id, self._vec(q, "q"), target)
         return float(np.linalg.norm(error))
-
-    @staticmethod
-    def _dls_step(
-        Je: NDArray[np.float64],
-        error: NDArray[np.float64],
-        lam: float,
-        at_lower: NDArray[np.bool_],
-        at_upper: NDArray[np.bool_],
-        eye6: NDArray[np.float64],
-    ) -> NDArray[np.float64] | None:
-        """Damped least-squares step, with joints that sit on a limit and would leave it frozen."""
-        free = np.ones(Je.shape[1], dtype=bool)
-        step = np.zeros(Je.shape[1])
-        for _ in range(Je.shape[1]):
-            Jf = Je * free
-            A = Jf @ Jf.T
-            scale = max(float(np.trace(A)) / 6.0, 1e-12)
-            try:
-                step = -Jf.T @ np.linalg.solve(A + (lam * scale) * eye6, error)
-            except np.linalg.LinAlgError:
-                return None
-            if not np.all(np.isfinite(step)):
-                return None
-            blocked = free & ((at_lower & (step < 0.0)) | (at_upper & (step > 0.0)))
-            if not blocked.any():
-                break
-            free &= ~blocked
-        return step
 
     def inverse_kinematics(
         self,
@@ -853,12 +796,10 @@ class RobotModel:
         tol: float = 1e-12,
         max_iter: int = 500,
     ) -> IKResult:
-        """Solve k(q) = target by damped least squares on the log-SE(3) error.
-
-        Levenberg–Marquardt with adaptive damping on e(q) = log₆(k(q)⁻¹ target) (in C's
-        local frame), de/dq = −Jlog₆(e⁻¹) J_local; every step is clipped into the joint limits
-        and accepted only if it reduces ‖e‖. Never raises on an unreachable target: the result
-        says ``converged=False`` and gives the residual.
+        """Solve k(q) = target from one start by damped least squares on the log-SE(3) error
+        (:func:`~hybridtask.model.inverse_kinematics.levenberg_marquardt`); every step is
+        clipped into the joint limits. Never raises on an unreachable target: the result says
+        ``converged=False`` and gives the residual.
 
         Args:
             target: desired placement of C in W.
@@ -866,41 +807,18 @@ class RobotModel:
             tol: residual at which to stop [mixed: m and rad].
             max_iter: maximum number of iterations (accepted or rejected steps).
         """
-        model, data, fid = self._model, self._data, self._frame_id
-        lower, upper = self._lower, self._upper
-        q = self.clip(self._seed if seed is None else seed)
-        error, error_pose = self._pose_error(q, target)
-        residual = float(np.linalg.norm(error))
-        eye6 = np.eye(6)
-        lam = 1e-3
-        iterations = 0
-        while residual > tol and iterations < max_iter:
-            pin.computeJointJacobians(model, data, q)
-            J_local = pin.getFrameJacobian(model, data, fid, _LOCAL)
-            Je = -pin.Jlog6(error_pose.inverse()) @ J_local  # de/dq
-            at_lower = q <= lower
-            at_upper = q >= upper
-            improved = False
-            while iterations < max_iter:
-                iterations += 1
-                step = self._dls_step(Je, error, lam, at_lower, at_upper, eye6)
-                if step is not None:
-                    q_new = np.clip(q + step, lower, upper)
-                    error_new, pose_new = self._pose_error(q_new, target)
-                    residual_new = float(np.linalg.norm(error_new))
-                    if residual_new < residual:
-                        q, error, error_pose, residual = q_new, error_new, pose_new, residual_new
-                        lam = max(lam / 10.0, 1e-14)
-                        improved = True
-                        break
-                lam *= 10.0
-                if lam > 1e8:
-                    break
-            if not improved:
-                break  # stalled: the target is out of reach (or a strict local minimum)
-        return IKResult(
-            q=q.copy(),
-            residual=residual,
-            iterations=iterations,
-            converged=bool(residual <= tol) and math.isfinite(residual),
-        )
+        q0 = self._vec(self._seed if seed is None else seed, "seed")
+        return levenberg_marquardt(self._model, self._data, self._frame_id, target, q0, tol=tol,
+                                   max_iter=max_iter)
+
+    def initial_configuration(self, target: pin.SE3, seed: ArrayLike | None = None) -> IKReport:
+        """q₀ with k(q₀) = target: the seed first, then other starts, revolute angles wrapped;
+        or why the target is out of reach
+        (:func:`~hybridtask.model.inverse_kinematics.multi_start`, docs/model.md#initial-state).
+
+        Args:
+            target: desired placement of C in W.
+            seed: initial guess [rad, m] (clipped into the limits); default :attr:`seed`.
+        """
+        q0 = self._vec(self._seed if seed is None else seed, "seed")
+        return multi_start(self._model, self._data, self._frame_id, target, q0)

@@ -14,6 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import RobotModelError, TaskFileError
 from hybridtask.model.environment import EnvironmentModel, EnvironmentTerms
+from hybridtask.model.inverse_kinematics import IKReport
 from hybridtask.model.robot import RobotModel, RobotTerms
 from hybridtask.taskfile.spec import Task
 
@@ -35,6 +36,7 @@ class InitialState:
     velocity_residual: float  # ‖J q̇₀ − T ṡ₀‖ (nonzero if T ṡ₀ ∉ span J)
     converged: bool
     seed: Array
+    ik: IKReport  # how q₀ was found (start, wrapping), or how far off the pose is
 
 
 @dataclass(frozen=True)
@@ -87,10 +89,10 @@ class ContactSystem:
         return float(np.linalg.norm(robot.J @ np.asarray(qdot) - env.T @ np.asarray(sdot)))
 
     def initial_state(self) -> InitialState:
-        """q₀ by IK to Γ(s₀) from the seed, q̇₀ least-norm from J q̇ = T ṡ₀
-        (docs/model.md#initial-state).
+        """q₀ by IK to Γ(s₀) from the seed (then other starts), q̇₀ least-norm from
+        J q̇ = T ṡ₀ (docs/model.md#initial-state).
 
-        Check ``converged``: an unreachable pose is reported, not raised.
+        Check ``converged``: an unreachable pose is reported (``ik``), not raised.
         """
         env = self.environment
         s0, sd0 = env.s0, env.sdot0
@@ -98,29 +100,22 @@ class ContactSystem:
         seed = self.task.robot.seed
         mid = 0.5 * (self.robot.lower + self.robot.upper)
         q_seed = np.asarray(seed, dtype=float) if seed is not None else mid
-        ik = self.robot.inverse_kinematics(target, q_seed)
-        q, residual = ik.q, ik.residual
-        if ik.converged:  # polish the damped least squares by undamped Gauss–Newton steps
-            polished, polished_residual = self.robot.project_to_pose(q, target, tol=1e-15)
-            inside = np.all((polished >= self.robot.lower) & (polished <= self.robot.upper))
-            if polished_residual < residual and inside:
-                q, residual = polished, polished_residual
+        ik = self.robot.initial_configuration(target, q_seed)
+        q = ik.q
         et = env.terms(s0, sd0)
         qd0 = self.robot.velocity_from_contact(q, et.T @ sd0)
         rt = self.robot.terms(q, qd0)
-        return InitialState(q, qd0, s0.copy(), sd0.copy(), residual, ik.iterations,
-                            self.velocity_residual(rt, et, qd0, sd0), ik.converged, q_seed)
+        return InitialState(q, qd0, s0.copy(), sd0.copy(), ik.residual, ik.iterations,
+                            self.velocity_residual(rt, et, qd0, sd0), ik.converged, q_seed, ik)
 
     def require_initial_state(self) -> InitialState:
-        """:meth:`initial_state`, or an error naming the residual and the seed."""
+        """:meth:`initial_state`, or an error saying how far off the pose is and why."""
         init = self.initial_state()
         if not init.converged:
             raise RobotModelError(
                 self.task.robot.field_locations.get("seed", self.task.robot.location),
-                f"inverse kinematics to the initial pose Γ(s₀) did not converge from the seed "
-                f"{np.round(init.seed, 4).tolist()}: residual {init.ik_residual:.3g} after "
-                f"{init.ik_iterations} iterations. Move the environment or give a better "
-                "robot.seed",
+                f"inverse kinematics to the initial pose Γ(s₀) did not converge: "
+                f"{init.ik.summary()}",
             )
         return init
 
