@@ -195,25 +195,30 @@ def pose_error(model: pin.Model, data: pin.Data, frame_id: int, q: Array,
     return pin.log6(error_pose).vector, error_pose
 
 
-def _dls_step(Je: Array, error: Array, lam: float, at_lower: NDArray[np.bool_],
+def _dls_step(Je: Array, JJt: Array, error: Array, lam: float, at_lower: NDArray[np.bool_],
               at_upper: NDArray[np.bool_], eye6: Array) -> Array | None:
-    """Damped least-squares step, with joints that sit on a limit and would leave it frozen."""
+    """Damped least-squares step, with joints that sit on a limit and would leave it frozen
+    (``JJt`` = Je Jeᵀ, the same for every damping tried)."""
     free = np.ones(Je.shape[1], dtype=bool)
+    limited = bool(at_lower.any() or at_upper.any())
     step = np.zeros(Je.shape[1])
+    Jf, A = Je, JJt
     for _ in range(Je.shape[1]):
-        Jf = Je * free
-        A = Jf @ Jf.T
-        scale = max(float(np.trace(A)) / 6.0, 1e-12)
+        scale = max(float(A.trace()) / 6.0, 1e-12)
         try:
             step = -Jf.T @ np.linalg.solve(A + (lam * scale) * eye6, error)
         except np.linalg.LinAlgError:
             return None
-        if not np.all(np.isfinite(step)):
+        if not np.isfinite(step).all():
             return None
+        if not limited:
+            break
         blocked = free & ((at_lower & (step < 0.0)) | (at_upper & (step > 0.0)))
         if not blocked.any():
             break
         free &= ~blocked
+        Jf = Je * free
+        A = Jf @ Jf.T
     return step
 
 
@@ -234,12 +239,13 @@ def _minimize(model: pin.Model, q: Array, error_of: _Error, jacobian_of: _Jacobi
     iterations = 0
     while residual > tol and iterations < max_iter:
         Je = jacobian_of(q, aux)
+        JJt = Je @ Je.T
         at_lower = q <= lower
         at_upper = q >= upper
         improved = False
         while iterations < max_iter:
             iterations += 1
-            step = _dls_step(Je, error, lam, at_lower, at_upper, eye6)
+            step = _dls_step(Je, JJt, error, lam, at_lower, at_upper, eye6)
             if step is not None:
                 q_new = np.clip(q + step, lower, upper)
                 error_new, aux_new = error_of(q_new)
