@@ -31,6 +31,7 @@ from hybridtask.model.environment import (
     EnvironmentModel,
     EnvironmentTerms,
 )
+from hybridtask.model.inverse_kinematics import IKReport
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import raise_if_interrupted
 from hybridtask.run.blocks import CompileStoppedError, compile_blocks
@@ -93,6 +94,7 @@ class ValidationReport:
     cond_Q: float
     ik_residual: float
     path_rate: float  # [Hz] of the robot's path check (compile's loop)
+    ik: IKReport  # how q₀ was found, or how far off an unreachable Γ(s₀) is
     checks: list[CheckResult]
     elapsed: float  # [s]
     warnings: list[str] = field(default_factory=list)
@@ -121,7 +123,8 @@ class ValidationReport:
             "Y_R": self.Y_R.tolist(), "Y_A": self.Y_A.tolist(),
             "singular_values_J": self.singular_values_J.tolist(),
             "sigma_min_JtYR": num(self.sigma_min_JtYR), "cond_Q": num(self.cond_Q),
-            "ik_residual": self.ik_residual, "path_rate": self.path_rate, "elapsed": self.elapsed,
+            "ik_residual": self.ik_residual, "ik": self.ik.to_dict(),
+            "path_rate": self.path_rate, "elapsed": self.elapsed,
             "checks": [c.to_dict() for c in self.checks], "warnings": self.warnings,
         }
 
@@ -363,8 +366,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
     require_work(robot_profiles, 1, max_steps, None)
     tracker = CheckTracker(task_tolerances(task.checks))
     init = system.initial_state()
-    tracker.update("ik_residual", init.ik_residual, 0.0,
-                   f"seed {np.round(init.seed, 4).tolist()}, {init.ik_iterations} iterations")
+    tracker.update("ik_residual", init.ik_residual, 0.0, init.ik.summary())
     robot = system.robot
     margins = np.minimum(init.q - robot.lower, robot.upper - init.q)
     worst = int(np.argmin(margins))  # the IK clamps to the limits: a clamped q₀ fails here
@@ -410,6 +412,6 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
         q0=init.q, s0=init.s, T=et.T, Y_R=et.Y_R, Y_A=et.Y_A,
         singular_values_J=np.asarray(np.linalg.svd(rt.J, compute_uv=False), dtype=np.float64),
         sigma_min_JtYR=at_s0.get("sigma_min_JtYR", math.inf), cond_Q=at_s0["cond_Q"],
-        ik_residual=init.ik_residual, path_rate=robot_profiles.rate,
+        ik_residual=init.ik_residual, path_rate=robot_profiles.rate, ik=init.ik,
         checks=tracker.results(), elapsed=time.perf_counter() - start,
     )
