@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
 from hybridtask.inputs import read_input
 from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.locked import lock_joints
 from hybridtask.model.robot_terms import compiled_function, placed_poses_function
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
@@ -274,6 +275,7 @@ class RobotModel:
         "_frame_name",
         "_joint_names",
         "_links",
+        "_locked",
         "_lower",
         "_model",
         "_n",
@@ -299,6 +301,7 @@ class RobotModel:
     _frame_id: int
     _frame_name: str
     _joint_names: tuple[str, ...]
+    _locked: dict[str, float]
     _lower: NDArray[np.float64]
     _model: pin.Model
     _n: int
@@ -344,6 +347,7 @@ class RobotModel:
             position_lower=spec.position_lower,
             position_upper=spec.position_upper,
             seed=spec.seed,
+            locked_joints=spec.locked_joints,
             where=where,
         )
 
@@ -361,6 +365,7 @@ class RobotModel:
         position_lower: ArrayLike | None = None,
         position_upper: ArrayLike | None = None,
         seed: ArrayLike | None = None,
+        locked_joints: Mapping[str, float] | None = None,
     ) -> RobotModel:
         """Load ``path`` with contact frame C = ``frame`` · ``tool`` and the base at ``base``.
 
@@ -377,6 +382,8 @@ class RobotModel:
             position_lower: overrides of the URDF's lower position limits, n [rad, m].
             position_upper: overrides of the URDF's upper position limits, n [rad, m].
             seed: IK seed, n [rad, m]; default: the middle of the joint range.
+            locked_joints: joints held at these values [rad, m]; n and every vector above
+                count the other joints only (see :mod:`hybridtask.model.locked`).
         """
         return cls._build(
             Path(path),
@@ -390,6 +397,7 @@ class RobotModel:
             position_lower=position_lower,
             position_upper=position_upper,
             seed=seed,
+            locked_joints=locked_joints,
             where=lambda _name: None,
         )
 
@@ -408,6 +416,7 @@ class RobotModel:
         position_lower: ArrayLike | None,
         position_upper: ArrayLike | None,
         seed: ArrayLike | None,
+        locked_joints: Mapping[str, float] | None,
         where: Callable[[str], Location | None],
     ) -> RobotModel:
         raw = read_input(path, what="URDF file", limit=MAX_URDF_BYTES, location=where("urdf"),
@@ -422,6 +431,7 @@ class RobotModel:
         except Exception as e:  # Pinocchio raises ValueError/RuntimeError/... on bad URDF
             raise RobotModelError(where("urdf"), f"cannot parse URDF file {path}: {e}") from e
         _check_urdf_model(model, path, where("urdf"))
+        model, locked = lock_joints(model, text, locked_joints or {}, path, where)
 
         for joint_id in range(1, model.njoints):
             joint = model.joints[joint_id]
@@ -475,10 +485,11 @@ class RobotModel:
             if name in ("damping", "armature") and (array.ndim == 0 or array.shape == (1,)):
                 array = np.full(n, float(array.reshape(-1)[0]))
             if array.shape != (n,):
+                held = f"; locked: {', '.join(locked)}" if locked else ""
                 raise RobotModelError(
                     where(name),
                     f"{name} has {array.size} values, expected n = {n} "
-                    f"(joints {', '.join(joint_names)})",
+                    f"(joints {', '.join(joint_names)}{held})",
                 )
             if not np.all(np.isfinite(array)) and name not in ("position_lower", "position_upper"):
                 raise RobotModelError(where(name), f"{name} must be finite, got {array.tolist()}")
@@ -534,6 +545,7 @@ class RobotModel:
         self._data = model.createData()
         self._n = n
         self._joint_names = joint_names
+        self._locked = locked
         self._frame_id = frame_id
         self._frame_name = frame
         self._tool = tool_se3
@@ -588,6 +600,12 @@ class RobotModel:
     def joint_names(self) -> tuple[str, ...]:
         """Names of the joints, in the order of q."""
         return self._joint_names
+
+    @property
+    def locked_joints(self) -> dict[str, float]:
+        """The joints held, with their values [rad, m]: those of ``robot.locked_joints`` and
+        the ``<mimic>`` joints they place, in the URDF's order."""
+        return dict(self._locked)
 
     @property
     def link_names(self) -> tuple[str, ...]:

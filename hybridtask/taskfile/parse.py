@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from hybridtask.errors import Location, TaskFileError, UnknownNameError
-from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr
+from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr, evaluate_constant
 from hybridtask.taskfile.loader import Document, FieldPath, load_document
 from hybridtask.taskfile.names import check_expressions, force_names
 from hybridtask.taskfile.profiles import build_profile
@@ -32,6 +32,8 @@ from hybridtask.taskfile.spec import (
     Task,
     TaskSection,
     Transform,
+    locked_name_key,
+    locked_value_key,
 )
 
 __all__ = ["MAX_COORDINATES", "load_task", "parse_document"]
@@ -150,12 +152,19 @@ class _Parser:
             "damping": "damping",
             "armature": "armature",
             "limits": "limits",
+            "locked_joints": "locked_joints",
         }
         limits = data.get("limits", {})
         locations = {attr: self.loc((*p, key)) for key, attr in fields.items() if key in data}
         locations.update(
             {attr: self.loc((*p, "limits", key)) for key, attr in _LIMITS.items() if key in limits}
         )
+        locked: dict[str, float] = {}
+        for name, value in data.get("locked_joints", {}).items():
+            path: FieldPath = (*p, "locked_joints", name)
+            locations[locked_name_key(name)] = self.key_loc(path)
+            locations[locked_value_key(name)] = self.loc(path)
+            locked[name] = evaluate_constant(self.expr(path, value), self.parameters)
         return RobotSpec(
             urdf=self.resolve(data["urdf"]),
             frame=data["frame"],
@@ -169,6 +178,7 @@ class _Parser:
             velocity_limit=self.floats(limits.get("velocity")),
             position_lower=self.floats(limits.get("lower")),
             position_upper=self.floats(limits.get("upper")),
+            locked_joints=locked,
             field_locations=locations,
         )
 

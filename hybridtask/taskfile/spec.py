@@ -27,7 +27,19 @@ __all__ = [
     "Task",
     "TaskSection",
     "Transform",
+    "locked_name_key",
+    "locked_value_key",
 ]
+
+
+def locked_name_key(name: str) -> str:
+    """Key of the location of a locked joint's name in ``RobotSpec.field_locations``."""
+    return f"locked_joints[{name}]"
+
+
+def locked_value_key(name: str) -> str:
+    """Key of the location of a locked joint's value in ``RobotSpec.field_locations``."""
+    return f"locked_joints.{name}"
 
 
 @dataclass(frozen=True)
@@ -56,7 +68,9 @@ class Transform:
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """The robot: URDF, contact frame C (URDF frame + tool offset), base, IK seed."""
+    """The robot: URDF, contact frame C (URDF frame + tool offset), base, IK seed, the joints
+    held (``field_locations`` has each one's name and value under :func:`locked_name_key` and
+    :func:`locked_value_key`)."""
 
     urdf: Path
     frame: str
@@ -70,6 +84,7 @@ class RobotSpec:
     velocity_limit: tuple[float, ...] | None = None
     position_lower: tuple[float, ...] | None = None
     position_upper: tuple[float, ...] | None = None
+    locked_joints: dict[str, float] = field(default_factory=dict)  # held joints [rad, m]
     field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
 
 
