@@ -147,9 +147,9 @@ def _mimic_refusal(model: pin.Model, free: list[Mimic], path: Path) -> str:
         example[m.joint] = m.multiplier * example[m.master] + m.offset
     text = ", ".join(f"{name}: {value:.6g}" for name, value in example.items())
     return (f"URDF file {path} has <mimic> joints: {'; '.join(m.describe() for m in free)}. "
-            "hybridtask models every joint as independent (a mimic joint would move on its own "
-            "and drift from its master), so it does not follow mimic joints: lock them, e.g. "
-            f"robot.locked_joints: {{{text}}}")
+            "hybridtask's dynamics treat every joint as independent, so a mimic joint would "
+            "move on its own and drift from its master: lock the pair (or the master; its mimic "
+            f"joints follow), e.g. robot.locked_joints: {{{text}}}")
 
 
 def lock_joints(model: pin.Model, text: str, locked: Mapping[str, float], path: Path,
