@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
-from helpers import cli_invoke, cli_output
+from helpers import cli_invoke, cli_output, with_parameters
 
 from hybridtask.commands.compile import compile_samples
 from hybridtask.errors import RobotModelError
@@ -232,8 +232,8 @@ def test_compile_equals_the_full_model_with_the_fingers_constrained() -> None:
     9-joint robot (tests/oracle.py, its own Pinocchio models) with E q̈ = 0 for the fingers
     at 0.02 m and at rest, the finger actuators' forces being the constraint's multipliers."""
     task = load_task(TASK)
-    assert task.robot.locked_joints == {"finger1": 0.02, "finger2": 0.02}
     system = build_system(task)
+    assert system.robot.locked_joints == {"finger1": 0.02, "finger2": 0.02}
     oracle = CrankOracle.from_task_file(TASK)
     assert oracle.n == 9 and oracle.free_knob
     checked = 0
@@ -335,6 +335,9 @@ CASES = {
                         "0.03", ("held at 0.03 m", "<mimic> of 'finger1'", "requires 0.02 m")),
     "expression_name": ('{finger1: "gapp/2"}', {}, "robot.locked_joints.finger1", "gapp/2",
                         ("unknown name 'gapp'",)),
+    "expression_coordinate": ('{finger1: "0.02 + s_D"}', {}, "robot.locked_joints.finger1",
+                              "s_D", ("'s_D' is a dynamic coordinate and cannot be used in "
+                                      "a locked joint's value",)),
     "not_a_mapping": ("[finger1, finger2]", {}, "robot.locked_joints", "[finger1",
                       ("expected a mapping",)),
 }
@@ -358,7 +361,14 @@ def test_bad_locked_joints_exit_2_at_the_field(case: str, tmp_path: Path) -> Non
     assert f"{path.name}:{error['line']}:{error['column']}:" in result.stderr
 
 
-def test_locked_values_may_be_expressions_of_parameters(tmp_path: Path) -> None:
+def test_locked_values_are_expressions_of_the_parameters(tmp_path: Path) -> None:
+    """Evaluated with the task's parameters when the robot is built: a plant whose parameters
+    are changed (simulate's --set, --scale) holds its joints where they say."""
     path = _variant(tmp_path, '{finger1: "gap/2", finger2: "gap/2"}',
                     parameters="  gap: 0.04   # finger opening [m]\n")
-    assert load_task(path).robot.locked_joints == {"finger1": 0.02, "finger2": 0.02}
+    task = load_task(path)
+    assert RobotModel.from_spec(task.robot, task.parameters).locked_joints == {
+        "finger1": 0.02, "finger2": 0.02}
+    task = with_parameters(task, gap=0.07)
+    assert RobotModel.from_spec(task.robot, task.parameters).locked_joints == {
+        "finger1": 0.035, "finger2": 0.035}

@@ -31,6 +31,7 @@ from hybridtask.inputs import read_input
 from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.locked import lock_joints
 from hybridtask.model.robot_terms import compiled_function, placed_poses_function
+from hybridtask.taskfile.expressions import evaluate_constant
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
 __all__ = [
@@ -326,8 +327,10 @@ class RobotModel:
     # ------------------------------------------------------------------ construction
 
     @classmethod
-    def from_spec(cls, spec: RobotSpec) -> RobotModel:
-        """The robot a task file's ``robot`` section describes (paths as given in ``spec``)."""
+    def from_spec(cls, spec: RobotSpec, parameters: Mapping[str, float] | None = None
+                  ) -> RobotModel:
+        """The robot a task file's ``robot`` section describes (paths as given in ``spec``);
+        the values of ``locked_joints`` are expressions of the task's ``parameters``."""
 
         def where(name: str) -> Location | None:
             for key in _FIELD_KEYS.get(name, (name,)):
@@ -347,7 +350,8 @@ class RobotModel:
             position_lower=spec.position_lower,
             position_upper=spec.position_upper,
             seed=spec.seed,
-            locked_joints=spec.locked_joints,
+            locked_joints={name: evaluate_constant(value, parameters or {})
+                           for name, value in spec.locked_joints.items()},
             where=where,
         )
 

@@ -127,7 +127,7 @@ class ContactSystem:
 
 def build_system(task: Task) -> ContactSystem:
     """The robot (Pinocchio), the environment (CasADi) and their coupling for ``task``."""
-    robot = RobotModel.from_spec(task.robot)
+    robot = RobotModel.from_spec(task.robot, task.parameters)
     red = task.task.redundancy
     if red.posture is not None and len(red.posture) != robot.n:
         raise TaskFileError(red.posture_location or red.location,

@@ -70,6 +70,8 @@ def check_expressions(task: Task) -> None:
     coordinates = [c.name for c in (*env.kinematic, *env.dynamic)]
     dynamic = [c.name for c in env.dynamic]
     rates = [f"{name}_dot" for name in coordinates]
+    for value in task.robot.locked_joints.values():
+        scope.check(value, parameters, "a locked joint's value")
     for c in (*env.kinematic, *env.dynamic):
         scope.check(c.initial, parameters, "an initial value")
         scope.check(c.velocity, parameters, "an initial velocity")

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from hybridtask.errors import Location, TaskFileError, UnknownNameError
-from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr, evaluate_constant
+from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr
 from hybridtask.taskfile.loader import Document, FieldPath, load_document
 from hybridtask.taskfile.names import check_expressions, force_names
 from hybridtask.taskfile.profiles import build_profile
@@ -159,12 +159,12 @@ class _Parser:
         locations.update(
             {attr: self.loc((*p, "limits", key)) for key, attr in _LIMITS.items() if key in limits}
         )
-        locked: dict[str, float] = {}
+        locked: dict[str, Expr] = {}
         for name, value in data.get("locked_joints", {}).items():
             path: FieldPath = (*p, "locked_joints", name)
             locations[locked_name_key(name)] = self.key_loc(path)
             locations[locked_value_key(name)] = self.loc(path)
-            locked[name] = evaluate_constant(self.expr(path, value), self.parameters)
+            locked[name] = self.expr(path, value)
         return RobotSpec(
             urdf=self.resolve(data["urdf"]),
             frame=data["frame"],

@@ -84,7 +84,7 @@ class RobotSpec:
     velocity_limit: tuple[float, ...] | None = None
     position_lower: tuple[float, ...] | None = None
     position_upper: tuple[float, ...] | None = None
-    locked_joints: dict[str, float] = field(default_factory=dict)  # held joints [rad, m]
+    locked_joints: dict[str, Expr] = field(default_factory=dict)  # held joints [rad, m]
     field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
 
 
