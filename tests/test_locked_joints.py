@@ -372,3 +372,15 @@ def test_locked_values_are_expressions_of_the_parameters(tmp_path: Path) -> None
     task = with_parameters(task, gap=0.07)
     assert RobotModel.from_spec(task.robot, task.parameters).locked_joints == {
         "finger1": 0.035, "finger2": 0.035}
+
+
+def test_urdf_text_that_is_not_xml_is_read_unless_it_has_mimic_tags(tmp_path: Path) -> None:
+    """Pinocchio's URDF parser takes junk after the root element; ElementTree does not."""
+    plain = tmp_path / "junk.urdf"
+    plain.write_text("\n  " + (ROBOTS / "arm7.urdf").read_text(encoding="utf-8") + "<junk/>",
+                     encoding="utf-8")
+    assert RobotModel.from_urdf(plain, "tool0").n == 7
+    mimic = tmp_path / "junk_mimic.urdf"
+    mimic.write_text(URDF.read_text(encoding="utf-8") + "<junk/>", encoding="utf-8")
+    with pytest.raises(RobotModelError, match="has <mimic> tags but is not well-formed XML"):
+        RobotModel.from_urdf(mimic, "tcp", locked_joints={"finger1": 0.02})

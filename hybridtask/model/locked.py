@@ -11,6 +11,7 @@ pair with neither locked is refused.
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ElementTree
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -27,6 +28,8 @@ __all__ = ["Mimic", "lock_joints", "mimic_joints"]
 
 # A locked value and the one its <mimic> requires agree to this, relative to max(1, |value|).
 _MIMIC_TOLERANCE = 1e-12
+
+_MIMIC_TAG = re.compile(r"<mimic[\s/>]")
 
 Where = Callable[[str], Location | None]
 
@@ -46,11 +49,19 @@ class Mimic:
 
 
 def mimic_joints(text: str, path: Path, location: Location | None) -> tuple[Mimic, ...]:
-    """The ``<mimic>`` tags of the URDF text (already checked: no DTD, so no entities)."""
+    """The ``<mimic>`` tags of the URDF text (already checked: no DTD, so no entities).
+
+    The URDF parser accepts some text that is not well-formed XML (junk after the root): that
+    is fine without mimic tags, and an error with them (they could not be read reliably).
+    """
     try:
-        root = ElementTree.fromstring(text)
+        root = ElementTree.fromstring(text.lstrip())
     except ElementTree.ParseError as e:
-        raise RobotModelError(location, f"cannot parse URDF file {path}: {e}") from e
+        if _MIMIC_TAG.search(text) is None:
+            return ()
+        raise RobotModelError(
+            location, f"URDF file {path} has <mimic> tags but is not well-formed XML ({e}): "
+            "fix the XML so that they can be read") from e
     out = []
     for joint in root.findall("joint"):
         tag = joint.find("mimic")
@@ -172,7 +183,13 @@ def lock_joints(model: pin.Model, text: str, locked: Mapping[str, float], path: 
         return model, {}
     for name, value in values.items():
         joint_id = model.getJointId(name)
-        idx = model.joints[joint_id].idx_q
+        joint = model.joints[joint_id]
+        if joint.nq != 1 or joint.nv != 1:  # a mimic of a locked joint (those are checked)
+            raise RobotModelError(
+                where(value_key(source[name])), f"joint '{name}', placed by its <mimic> and "
+                f"{source[name]}, is a {joint.shortname()} joint; only revolute and prismatic "
+                "joints can be locked")
+        idx = joint.idx_q
         lower, upper = float(model.lowerPositionLimit[idx]), float(model.upperPositionLimit[idx])
         if not lower <= value <= upper:
             unit = _unit(model, joint_id)
