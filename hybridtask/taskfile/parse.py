@@ -34,6 +34,8 @@ from hybridtask.taskfile.spec import (
     Task,
     TaskSection,
     Transform,
+    locked_name_key,
+    locked_value_key,
 )
 from hybridtask.taskfile.units import force_units
 
@@ -150,12 +152,19 @@ class _Parser:
             "damping": "damping",
             "armature": "armature",
             "limits": "limits",
+            "locked_joints": "locked_joints",
         }
         limits = data.get("limits", {})
         locations = {attr: self.loc((*p, key)) for key, attr in fields.items() if key in data}
         locations.update(
             {attr: self.loc((*p, "limits", key)) for key, attr in _LIMITS.items() if key in limits}
         )
+        locked: dict[str, Expr] = {}
+        for name, value in data.get("locked_joints", {}).items():
+            path: FieldPath = (*p, "locked_joints", name)
+            locations[locked_name_key(name)] = self.key_loc(path)
+            locations[locked_value_key(name)] = self.loc(path)
+            locked[name] = self.expr(path, value)
         return RobotSpec(
             urdf=self.resolve(data["urdf"]),
             frame=data["frame"],
@@ -169,6 +178,7 @@ class _Parser:
             velocity_limit=self.number.vector((*p, "limits", "velocity"), limits.get("velocity")),
             position_lower=self.number.vector((*p, "limits", "lower"), limits.get("lower")),
             position_upper=self.number.vector((*p, "limits", "upper"), limits.get("upper")),
+            locked_joints=locked,
             field_locations=locations,
         )
 
