@@ -1,0 +1,37 @@
+"""Every built-in task passes as documented: ``validate``, ``compile`` and its default
+``simulate`` (the task file's own simulate defaults) exit 0, every check passing.
+
+Each task is compiled once, at its own rate, with its MCAP log; simulate's feedforward reads
+its torques from that log (the torques it would compile on the fly, bit for bit).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from conftest import BUILTIN_TASKS
+
+from hybridtask.commands.compile import compile_task
+from hybridtask.commands.simulate import SimulationOptions, resolved_options, simulate_task
+from hybridtask.commands.validate import validate_task
+from hybridtask.taskfile import load_task
+
+
+def _failed(checks) -> list[str]:
+    return [f"{c.name} {c.value:.3g} (tolerance {c.tolerance:g}, t = {c.time})"
+            for c in checks if not c.passed]
+
+
+@pytest.mark.parametrize("path", BUILTIN_TASKS, ids=lambda p: p.stem)
+def test_builtin_task_validates_compiles_and_simulates(path: Path, tmp_path: Path) -> None:
+    task = load_task(path)
+    report = validate_task(task)
+    assert report.passed, _failed(report.checks)
+    assert report.path_rate == task.task.rate  # the robot's path at compile's own rate
+    log = tmp_path / f"{path.stem}.mcap"
+    result = compile_task(task, log)
+    assert result.passed, _failed(result.checks)
+    simulation = simulate_task(task, SimulationOptions(torques=log))  # hybrid ignores torques
+    assert simulation.passed, (simulation.controller, _failed(simulation.checks))
+    assert simulation.controller == resolved_options(SimulationOptions(), task).controller
