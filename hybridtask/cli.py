@@ -41,7 +41,8 @@ app = typer.Typer(
     help="Hybrid force/motion tasks for robots in contact with a dynamic environment "
     "(De Luca & Manes, 1994).",
     no_args_is_help=True,
-    add_completion=False,
+    add_completion=True,
+    context_settings={"help_option_names": ["-h", "--help"]},
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
 )
@@ -136,7 +137,7 @@ def _help(ctx: typer.Context, value: bool) -> None:
 def _main(
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
-    _help_flag: Annotated[bool, typer.Option("--help", callback=_help, is_eager=True,
+    _help_flag: Annotated[bool, typer.Option("--help", "-h", callback=_help, is_eager=True,
                                              help="Show this message and exit.")] = False,
 ) -> None:
     """Hybrid force/motion tasks for robots in contact with a dynamic environment."""
@@ -159,13 +160,15 @@ def _matrix(title: str, M: np.ndarray, names: tuple[str, ...]) -> Table:
 
 def render_checks(console: Console, checks: list) -> None:
     """A table of every check: value, bound, tolerance, worst time, pass/fail."""
+    from hybridtask.run.checks import BOUND_SYMBOLS
+
     table = Table(title="checks", title_justify="left")
     for col, justify in (("check", "left"), ("worst", "right"), ("bound", "center"),
                          ("tolerance", "right"), ("at t [s]", "right"), ("", "center"),
                          ("detail", "left")):
         table.add_column(col, justify=justify)  # type: ignore[arg-type]
     for c in checks:
-        table.add_row(c.name, _fmt(c.value), "≤" if c.bound == "max" else "≥",
+        table.add_row(c.name, _fmt(c.value), BOUND_SYMBOLS[c.bound],
                       _fmt(c.tolerance), "" if c.time is None else f"{c.time:.3f}",
                       "[green]pass[/]" if c.passed else "[bold red]FAIL[/]", _text(c.detail))
     console.print(table)
@@ -205,13 +208,24 @@ def render_validation(report: ValidationReport) -> None:
     out.print(f"{verdict} in {report.elapsed:.2f} s")
 
 
+_MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may take; a longer "
+                   "run is refused before it starts.")
+_FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
+               "the run, never a device or folder).")
+
+# The options several commands share, with their metavars.
+TaskFile = Annotated[Path, typer.Argument(metavar="FILE", help="The task file (YAML).")]
+MaxSteps = Annotated[int, typer.Option("--max-steps", metavar="N", help=_MAX_STEPS_HELP)]
+Force = Annotated[bool, typer.Option("--force", help=_FORCE_HELP)]
+
+
 @app.command()
 def validate(
-    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
-    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    file: TaskFile,
+    max_steps: MaxSteps = MAX_STEPS,
     path_rate: Annotated[float | None, typer.Option(
-        "--path-rate", help="Rate [Hz] of the robot's path check by compile's loop (default: "
-        "the task's rate, coarser beyond 20,001 samples).")] = None,
+        "--path-rate", metavar="HZ", help="Rate [Hz] of the robot's path check by compile's "
+        "loop (default: the task's rate, coarser beyond 20,001 samples).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Check a task file: well-formed, consistent, reachable, free of jamming, and within the
@@ -285,14 +299,14 @@ def render_compile(result: CompileResult) -> None:
 
 @app.command(name="compile")
 def compile_cmd(
-    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
+    file: TaskFile,
     output: Annotated[Path | None, typer.Option(
-        "-o", "--output", help="The MCAP file to write (default: the task file with .mcap "
-        "instead of .yaml).")] = None,
-    rate: Annotated[float | None, typer.Option("--rate", help="Sample rate [Hz] (default: "
-                                               "the task's).")] = None,
-    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
-    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+        "-o", "--output", metavar="OUT.mcap", help="The MCAP file to write (default: the task "
+        "file with .mcap instead of .yaml).")] = None,
+    rate: Annotated[float | None, typer.Option(
+        "--rate", metavar="HZ", help="Sample rate [Hz] (default: the task's).")] = None,
+    force: Force = False,
+    max_steps: MaxSteps = MAX_STEPS,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
@@ -315,8 +329,26 @@ def compile_cmd(
 
 
 @app.command()
+def schema(
+    path: Annotated[bool, typer.Option("--path", help="Print the installed file's path, for "
+                                       "an editor's yaml-language-server modeline.")] = False,
+) -> None:
+    """Print the task-file JSON Schema (or, with --path, where it is installed)."""
+    from importlib import resources
+
+    from hybridtask.taskfile.schema import SCHEMA_RESOURCE
+
+    resource = resources.files("hybridtask").joinpath("data", SCHEMA_RESOURCE)
+    if path:
+        print(resource)
+    else:
+        sys.stdout.write(resource.read_text(encoding="utf-8"))
+
+
+@app.command()
 def inspect(
-    file: Annotated[Path, typer.Argument(help="An MCAP file written by hybridtask.")],
+    file: Annotated[Path, typer.Argument(
+        metavar="LOG.mcap", help="An MCAP file written by hybridtask.")],
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Summarize an MCAP log: topics, samples, attachments, checks (CRCs validated)."""
@@ -362,42 +394,38 @@ def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, flo
     return out
 
 
-_MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may take; a longer "
-                   "run is refused before it starts.")
-_FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
-               "the run, never a device or folder).")
-
 
 @app.command()
 def simulate(
-    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
-    torques: Annotated[Path | None, typer.Option("--torques", help="Compiled MCAP whose "
-                                                 "torques the feedforward controller applies "
-                                                 "(default: compile on the fly).")] = None,
+    file: TaskFile,
+    torques: Annotated[Path | None, typer.Option(
+        "--torques", metavar="LOG.mcap", help="Compiled MCAP whose torques the feedforward "
+        "controller applies (default: compile on the fly).")] = None,
     controller: Annotated[str | None, typer.Option(
-        "--controller", help="feedforward | hybrid (default: the task's simulate.controller, "
-        "else feedforward)")] = None,
-    set_: Annotated[list[str] | None, typer.Option("--set", help="Plant parameter NAME=VALUE "
-                                                   "(repeatable; with the task's "
-                                                   "simulate.set).")] = None,
-    scale: Annotated[list[str] | None, typer.Option("--scale", help="Plant parameter "
-                                                    "NAME=FACTOR (repeatable; with the task's "
-                                                    "simulate.scale).")] = None,
+        "--controller", metavar="feedforward|hybrid", help="The controller (default: the "
+        "task's simulate.controller, else feedforward).")] = None,
+    set_: Annotated[list[str] | None, typer.Option(
+        "--set", metavar="NAME=VALUE", help="Plant parameter = VALUE (repeatable; with the "
+        "task's simulate.set).")] = None,
+    scale: Annotated[list[str] | None, typer.Option(
+        "--scale", metavar="NAME=FACTOR", help="Plant parameter × FACTOR (repeatable; with the "
+        "task's simulate.scale).")] = None,
     damping_scale: Annotated[float | None, typer.Option(
-        "--damping-scale", help="Plant joint damping = nominal × this (default: the task's, "
-        "else 1).")] = None,
-    duration: Annotated[float | None, typer.Option("--duration", help="Simulated time [s] "
-                                                   "(default: the task's).")] = None,
-    substeps: Annotated[int | None, typer.Option(
-        "--substeps", help="RK4 steps per control period (default: the task's, else 5).")
+        "--damping-scale", metavar="FACTOR", help="Plant joint damping = nominal × FACTOR "
+        "(default: the task's, else 1).")] = None,
+    duration: Annotated[float | None, typer.Option(
+        "--duration", metavar="SECONDS", help="Simulated time [s] (default: the task's).")
                         ] = None,
-    no_drift_control: Annotated[bool, typer.Option("--no-drift-control", help="Do not restore "
-                                                   "the coupling after each step.")] = False,
-    output: Annotated[Path | None, typer.Option("-o", "--output", help="Report folder "
-                                                "(default: <task name>-simulation/ beside "
-                                                "the task; /dev/null: none).")] = None,
-    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
-    max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    substeps: Annotated[int | None, typer.Option(
+        "--substeps", metavar="N", help="RK4 steps per control period (default: the task's, "
+        "else 5).")] = None,
+    no_drift_control: Annotated[bool, typer.Option(
+        "--no-drift-control", help="Do not restore the coupling after each step.")] = False,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", metavar="DIR", help="Report folder (default: <task name>-simulation/ "
+        "beside the task; /dev/null: none).")] = None,
+    force: Force = False,
+    max_steps: MaxSteps = MAX_STEPS,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""

@@ -35,7 +35,7 @@ from hybridtask.outputs import (
     make_folder,
     plan_output,
 )
-from hybridtask.run.checks import CATALOGUE
+from hybridtask.run.checks import BOUND_SYMBOLS, CATALOGUE
 
 __all__ = [
     "PLOT_SIZE",
@@ -193,7 +193,7 @@ def _html(r: SimulationResult, summary: dict[str, object], pngs: dict[str, Path]
         ok = "pass" if c.passed else "FAIL"
         unit = CATALOGUE[c.name.split(".")[0]].unit
         rows.append(f"<tr class='{ok}'><td>{esc(c.name)}</td><td>{c.value:.4g}</td>"
-                    f"<td>{'≤' if c.bound == 'max' else '≥'} {c.tolerance:.3g}</td>"
+                    f"<td>{BOUND_SYMBOLS[c.bound]} {c.tolerance:.3g}</td>"
                     f"<td>{esc(unit) or '—'}</td>"
                     f"<td>{'' if c.time is None else f'{c.time:.3f}'}</td><td>{ok}</td>"
                     f"<td>{esc(c.detail)}</td></tr>")

@@ -49,6 +49,10 @@ class CheckDefinition:
     description: str
 
 
+#: how a bound reads, in tables and in JSON: the value must stay ≤ (max) or ≥ (min) the tolerance
+BOUND_SYMBOLS = {"max": "≤", "min": "≥"}
+
+
 def _d(name: str, bound: str, tol: float, unit: str, text: str) -> tuple[str, CheckDefinition]:
     return name, CheckDefinition(name, bound, tol, unit, text)
 
@@ -112,7 +116,7 @@ def checks_table() -> str:
         shown = "constraint.NAME" if name == "constraint" else name
         text = c.description.replace("|", "\\|")
         unit = f"[{c.unit}]" if c.unit else "—"
-        rows.append(f"| `{shown}` | {'≤' if c.bound == 'max' else '≥'} | {c.tolerance:g} | "
+        rows.append(f"| `{shown}` | {BOUND_SYMBOLS[c.bound]} | {c.tolerance:g} | "
                     f"{unit} | {text} |")
     return "\n".join(rows) + "\n"
 
@@ -134,7 +138,7 @@ class CheckResult:
         """JSON-ready (non-finite values as strings)."""
         def num(x: float | None) -> float | str | None:
             return x if x is None or math.isfinite(x) else str(x)
-        return {"name": self.name, "bound": self.bound, "value": num(self.value),
+        return {"name": self.name, "bound": BOUND_SYMBOLS[self.bound], "value": num(self.value),
                 "tolerance": self.tolerance, "passed": self.passed, "time": num(self.time),
                 "first_failure": num(self.first_failure), "detail": self.detail}
 
