@@ -329,6 +329,33 @@ def compile_cmd(
 
 
 @app.command()
+def export(
+    log: Annotated[Path, typer.Argument(metavar="LOG.mcap", help="A log written by "
+                                        "hybridtask compile.")],
+    fmt: Annotated[str, typer.Option("--format", metavar="npz|csv|parquet",
+                                     help="The file format.")] = "npz",
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", metavar="OUT", help="The file to write (default: the log with the "
+        "format's extension).")] = None,
+    force: Force = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the columns as JSON.")] = False,
+) -> None:
+    """Export a log's samples (t, q, q̇, q̈, u, s, ṡ, s̈, λ, F, checks) as columns named with
+    their units."""
+    from hybridtask.commands.export import export_log
+
+    target = output if output is not None else log.with_suffix(f".{fmt}")
+    trajectory = _run(lambda: export_log(log, target, fmt, force=force), json_out)
+    columns = list(trajectory.columns())
+    if json_out:
+        print(json.dumps({"output": str(target), "samples": len(trajectory),
+                          "columns": columns}, indent=2))
+    else:
+        _out().print(f"{len(trajectory)} samples × {len(columns)} columns written to "
+                     f"{_text(target)}")
+
+
+@app.command()
 def schema(
     path: Annotated[bool, typer.Option("--path", help="Print the installed file's path, for "
                                        "an editor's yaml-language-server modeline.")] = False,

@@ -45,6 +45,7 @@ from hybridtask.run.sample_checks import SAMPLE_CHECKS, check_context
 from hybridtask.run.state import State
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
+from hybridtask.trajectory import Trajectory, units
 
 __all__ = [
     "CompileResult",
@@ -80,6 +81,8 @@ class CompileResult:
     checks: list[CheckResult]
     elapsed: float  # wall time [s]
     summary: dict[str, object] = field(default_factory=dict)
+    units: dict[str, tuple[str, ...]] = field(default_factory=dict)  # trajectory.units
+    trajectory: Trajectory | None = None  # every sample's arrays (``arrays=True``)
 
     @property
     def passed(self) -> bool:
@@ -103,6 +106,7 @@ class CompileResult:
                        for n, p, t, lim in zip(self.joint_names, self.peak_torque,
                                                self.peak_torque_time, self.effort_limit,
                                                strict=True)],
+            "units": {key: list(value) for key, value in self.units.items()},
             "checks": [c.to_dict() for c in self.checks],
         }
 
@@ -201,16 +205,17 @@ class _CompileRun:
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, objective: str | None = None,
                  force: bool = False, max_steps: int = MAX_STEPS,
-                 progress: Progress | None = None) -> CompileResult:
+                 progress: Progress | None = None, arrays: bool = False) -> CompileResult:
     """Compile a task file into torques; write the MCAP log to ``output`` if given.
 
     ``output`` may replace only a regular file that is none of the task's inputs and that
     hybridtask wrote (any regular file that is no input with ``force``); ``/dev/null``
     writes nothing (see :mod:`hybridtask.outputs`). A run of more than ``max_steps``
-    samples is refused before it starts.
+    samples is refused before it starts. ``arrays``: the result also holds every sample's
+    arrays (:class:`~hybridtask.trajectory.Trajectory`; memory grows with the task).
     """
     start = time.perf_counter()
-    task = source if isinstance(source, Task) else load_task(Path(source))
+    task = source if isinstance(source, Task) else load_task(source)
     system = build_system(task)
     robot = system.robot
     profiles = retimed(task_profiles(task, system.environment), rate=rate)
@@ -226,9 +231,12 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
+                kept: list[CompiledBlock] = []
                 for block in compile_blocks(system, profiles, objective=objective):
                     raise_if_interrupted()
                     run.add(block)
+                    if arrays:
+                        kept.append(block)
                     if progress is not None:
                         progress(run.samples, profiles.samples)
                 run.completed()
@@ -239,7 +247,8 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
             samples=run.samples, duration=profiles.duration, rate=profiles.rate,
             joint_names=robot.joint_names, peak_torque=run.peak, peak_torque_time=run.peak_t,
             effort_limit=robot.effort_limit.copy(), checks=run.tracker.results(),
-            elapsed=time.perf_counter() - start)
+            elapsed=time.perf_counter() - start, units=units(system),
+            trajectory=Trajectory.from_blocks(kept, system) if arrays else None)
         if run.writer is not None:
             run.writer.close({**result.reproducible_dict(), "input_sha256": _sha256(task.source)})
         return result

@@ -407,7 +407,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     write unless ``force``; ``/dev/null`` writes nothing.
     """
     start = time.perf_counter()
-    nominal_task = source if isinstance(source, Task) else load_task(Path(source))
+    nominal_task = source if isinstance(source, Task) else load_task(source)
     options = resolved_options(options, nominal_task)
     assert options.substeps is not None and options.robot_damping_scale is not None
     if options.controller not in CONTROLLERS:

@@ -353,7 +353,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
     as compile would.
     """
     start = time.perf_counter()
-    task = source if isinstance(source, Task) else load_task(Path(source))
+    task = source if isinstance(source, Task) else load_task(source)
     system = build_system(task)
     env_model = system.environment
     profiles = task_profiles(task, env_model)

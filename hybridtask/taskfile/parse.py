@@ -7,12 +7,15 @@ and runs the checks that need no robot or environment maths: names, counts, orde
 from __future__ import annotations
 
 import keyword
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import yaml
+
 from hybridtask.errors import Location, TaskFileError, UnknownNameError
 from hybridtask.taskfile.expressions import RESERVED_NAMES, as_expr
-from hybridtask.taskfile.loader import Document, FieldPath, load_document
+from hybridtask.taskfile.loader import Document, FieldPath, load_document, load_text
 from hybridtask.taskfile.names import check_expressions, force_names
 from hybridtask.taskfile.numbers import NumberReader
 from hybridtask.taskfile.profiles import build_profile
@@ -52,9 +55,18 @@ _LIMITS = {
 }
 
 
-def load_task(path: str | Path) -> Task:
-    """Read, validate and type the task file at ``path``."""
-    document = load_document(path)
+def load_task(source: str | Path | Mapping[str, Any], *, base: str | Path = ".") -> Task:
+    """Read, validate and type a task: a file's path, YAML text (a string with a line break),
+    or a mapping (as ``yaml.safe_load`` gives). Text and mappings have no file: their relative
+    paths (``robot.urdf``, CSV profiles) are relative to ``base``, and errors name
+    ``<string>``/``<mapping>`` with the line and column in the text (of the mapping: as YAML)."""
+    if isinstance(source, Mapping):
+        text = yaml.safe_dump(dict(source), sort_keys=False, allow_unicode=True)
+        document = load_text(text, Path(base) / "<mapping>")
+    elif isinstance(source, str) and "\n" in source:
+        document = load_text(source, Path(base) / "<string>")
+    else:
+        document = load_document(source)
     validate_schema(document)
     return parse_document(document)
 
