@@ -366,6 +366,9 @@ def simulate(
     torques: Annotated[Path | None, typer.Option("--torques", help="Compiled MCAP whose "
                                                  "torques the feedforward controller applies "
                                                  "(default: compile on the fly).")] = None,
+    allow_other_task: Annotated[bool, typer.Option(
+        "--allow-other-task", help="Apply --torques compiled from another task file (its "
+        "input_sha256 differs from this task's): robustness studies.")] = False,
     controller: Annotated[str, typer.Option("--controller", help="feedforward | hybrid")
                           ] = "feedforward",
     set_: Annotated[list[str] | None, typer.Option("--set", help="Plant parameter NAME=VALUE "
@@ -394,7 +397,8 @@ def simulate(
     from hybridtask.taskfile import load_task
 
     options = SimulationOptions(
-        controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),
+        controller=controller, torques=torques, allow_other_task=allow_other_task,
+        set=_assignments(set_ or [], "--set", json_out),
         scale=_assignments(scale or [], "--scale", json_out), robot_damping_scale=damping_scale,
         substeps=substeps, drift_control=not no_drift_control, duration=duration,
         max_steps=max_steps)

@@ -14,7 +14,7 @@ import functools
 import hashlib
 import math
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,7 +25,7 @@ from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
 from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.outputs import Output, make_folder, plan_output, raise_if_interrupted
+from hybridtask.outputs import Output, make_folder, plan_output
 from hybridtask.run.blocks import (
     CompiledBlock,
     CompiledSample,
@@ -34,6 +34,8 @@ from hybridtask.run.blocks import (
     solve_torques,
 )
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.energy import EnergyAccount
+from hybridtask.run.loop import Progress, run_blocks
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -59,10 +61,10 @@ __all__ = [
     "open_log",
     "plan_log",
     "solve_torques",
+    "source_sha256",
 ]
 
 Array = NDArray[np.float64]
-Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
@@ -115,32 +117,6 @@ def compile_samples(system: ContactSystem, profiles: TaskProfiles, *,
         yield from block.samples()
 
 
-class _EnergyAccount:
-    """Accumulates the energy balance (docs/model.md#energy-balance) over the samples."""
-
-    def __init__(self, system: ContactSystem, x0: State) -> None:
-        self.system = system
-        self.E0 = system.energies(*x0)
-        self.work = np.zeros(4)
-        self.abs_contact = 0.0
-        self.abs_input = 0.0
-
-    def add_many(self, works: Array) -> None:
-        """The work over steps, one row each (:class:`Work`'s order)."""
-        self.work += works.sum(axis=0)
-        self.abs_contact += float(np.abs(works[:, 2]).sum())
-        self.abs_input += float(np.abs(works[:, 0]).sum())
-
-    def residuals(self, x: State) -> tuple[float, float]:
-        """(robot, environment) residuals relative to the work transferred."""
-        E_robot, E_env = self.system.energies(*x)
-        w_in, w_damp, w_contact, w_diss = self.work
-        robot = w_in - (E_robot - self.E0[0]) - w_damp - w_contact
-        env = w_contact - (E_env - self.E0[1]) - w_diss
-        scale_env = max(self.abs_contact, 1e-12)
-        return abs(robot) / max(self.abs_contact + self.abs_input, 1e-12), abs(env) / scale_env
-
-
 class _CompileRun:
     """What compile accumulates over the samples: checks, peaks, energy, the log."""
 
@@ -150,7 +126,7 @@ class _CompileRun:
         n = system.robot.n
         self.peak, self.peak_t = np.zeros(n), np.zeros(n)
         self.lam_scale = _force_scale(profiles)
-        self.energy: _EnergyAccount | None = None
+        self.energy: EnergyAccount | None = None
         self.writer: McapLogWriter | None = None
         self.last: State | None = None  # the state at the last sample
         self.samples = 0
@@ -160,7 +136,7 @@ class _CompileRun:
         """Account for a block of samples (and stream it to the log)."""
         system = self.system
         if self.energy is None:
-            self.energy = _EnergyAccount(system, block.state(0))
+            self.energy = EnergyAccount(system, block.state(0))
         if self.writer is None and self.output is not None:
             self.writer = open_log(self.output, system, tuple(block.checks),
                                    desired_names(system))
@@ -186,10 +162,7 @@ class _CompileRun:
     def completed(self) -> None:
         """The energy balance of the whole task (docs/model.md#energy-balance)."""
         assert self.energy is not None and self.last is not None
-        r_robot, r_env = self.energy.residuals(self.last)
-        self.tracker.update("energy_balance_robot", r_robot, None)
-        if self.system.environment.d:
-            self.tracker.update("energy_balance_environment", r_env, None)
+        self.energy.track(self.tracker, self.last)
         self.tracker.update("compile_completed", 1.0, None)
 
     def stopped(self, stop: CompileStoppedError) -> None:
@@ -229,11 +202,8 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
-                for block in compile_blocks(system, profiles, objective=objective):
-                    raise_if_interrupted()
-                    run.add(block)
-                    if progress is not None:
-                        progress(run.samples, profiles.samples)
+                run_blocks(compile_blocks(system, profiles, objective=objective), [run],
+                           profiles.samples, progress)
                 run.completed()
             except CompileStoppedError as stop:
                 run.stopped(stop)
@@ -244,7 +214,8 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
             effort_limit=robot.effort_limit.copy(), checks=run.tracker.results(),
             elapsed=time.perf_counter() - start)
         if run.writer is not None:
-            run.writer.close({**result.reproducible_dict(), "input_sha256": _sha256(task.source)})
+            run.writer.close({**result.reproducible_dict(),
+                              "input_sha256": source_sha256(task.source)})
         return result
     except BaseException:
         if run.writer is not None:
@@ -260,7 +231,9 @@ def plan_log(path: str | Path, inputs: Iterable[str | Path], force: bool) -> Out
     return target
 
 
-def _sha256(text: str) -> str:
+def source_sha256(text: str) -> str:
+    """The SHA-256 of a task file's text (hex), recorded as ``input_sha256`` in compile's
+    log: ``simulate --torques`` refuses torques of another task."""
     return hashlib.sha256(text.encode()).hexdigest()
 
 

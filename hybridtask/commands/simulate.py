@@ -14,41 +14,50 @@ after every step (drift control; the drift is a check). Controllers:
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hybridtask.commands.compile import (
-    desired_values,
-    frames_of,
+    desired_names,
+    desired_rows,
+    frame_poses,
     open_log,
     plan_log,
-    solve_torques,
+    source_sha256,
 )
-from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
-from hybridtask.log import McapLogWriter, read_log
-from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
+from hybridtask.log import read_topic
 from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.outputs import Output, raise_if_interrupted
+from hybridtask.outputs import Output
 from hybridtask.run.blocks import BLOCK, compile_blocks
 from hybridtask.run.checks import CheckResult, CheckTracker, check_tolerances
+from hybridtask.run.energy import EnergyAccount
+from hybridtask.run.loop import Observer, PlantBlock, Progress, run_blocks
 from hybridtask.run.reference import (
     MAX_STEPS,
-    ReferenceSample,
     TaskProfiles,
-    reference_trajectory,
+    reference_blocks,
     require_work,
     retimed,
     task_profiles,
 )
+from hybridtask.run.sample_checks import SIMULATION_CHECKS, CheckContext, check_context
+from hybridtask.run.simulation import (
+    HybridController,
+    Plant,
+    TorqueRows,
+    feedforward_blocks,
+    hybrid_blocks,
+)
 from hybridtask.run.state import State
-from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
@@ -62,7 +71,6 @@ __all__ = [
 
 Array = NDArray[np.float64]
 CONTROLLERS = ("feedforward", "hybrid")
-Progress = Callable[[int, int], None]
 
 
 @dataclass(frozen=True)
@@ -71,6 +79,7 @@ class SimulationOptions:
 
     controller: str = "feedforward"
     torques: Path | None = None  # compiled MCAP for feedforward (None: compile on the fly)
+    allow_other_task: bool = False  # apply torques compiled from another task file
     set: Mapping[str, float] = field(default_factory=dict)  # parameter = value
     scale: Mapping[str, float] = field(default_factory=dict)  # parameter *= factor
     robot_damping_scale: float = 1.0  # plant joint damping = nominal × this
@@ -147,37 +156,75 @@ def perturbed_task(task: Task, values: Mapping[str, float], scales: Mapping[str,
     return dataclasses.replace(task, parameters=params)
 
 
-def _torque_source(task: Task, options: SimulationOptions, profiles: TaskProfiles
-                   ) -> Iterator[Array]:
-    """The feedforward torques, one per control sample."""
+class _TorqueFeed:
+    """The feedforward torques, N control samples at a time (:data:`TorqueRows`); past the
+    compiled duration the last torque is held."""
+
+    def __init__(self, blocks: Iterator[Array]) -> None:
+        self.blocks = blocks
+        self.pending: list[Array] = []  # rows handed out by no call yet
+        self.last: Array | None = None  # the last row (1, n)
+
+    def __call__(self, N: int) -> Array:
+        parts, have = self.pending, sum(len(p) for p in self.pending)
+        while have < N:
+            block = next(self.blocks, None)
+            if block is None:
+                assert self.last is not None
+                parts.append(np.repeat(self.last, N - have, axis=0))
+                break
+            parts.append(block)
+            self.last, have = block[-1:], have + len(block)
+        rows = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        self.pending = [rows[N:]] if len(rows) > N else []
+        return rows[:N]
+
+
+def _torque_source(nominal: ContactSystem, options: SimulationOptions, profiles: TaskProfiles
+                   ) -> TorqueRows:
+    """The feedforward torques: from the compiled MCAP, else compiled on the fly."""
     if options.torques is not None:
-        u = _compiled_torques(options.torques, build_system(task), profiles)
-        yield from u
-        while True:  # past the compiled duration: hold the last torque
-            yield np.asarray(u[-1], dtype=float)
-    nominal = build_system(task)
-    last = None
-    for block in compile_blocks(nominal, profiles):
-        yield from block.u
-        last = block.u[-1]
-    while last is not None:
-        yield last
+        u, summary = _compiled_log(options.torques, nominal, profiles)
+        if not options.allow_other_task:
+            _require_same_task(options.torques, summary, nominal.task)
+        return _TorqueFeed(iter([u]))
+    return _TorqueFeed(block.u for block in compile_blocks(nominal, profiles))
+
+
+def _require_same_task(path: Path, summary: Mapping[str, object], task: Task) -> None:
+    """Refuse torques compiled from another task file (its text's SHA-256, which the
+    compiled log records as ``input_sha256``)."""
+    logged, ours = summary.get("input_sha256"), source_sha256(task.source)
+    if logged == ours:
+        return
+    what = (f"were compiled from another task (the log's input_sha256 {logged}, the task's "
+            f"{ours})" if isinstance(logged, str) else
+            f"record no input_sha256 (the task's is {ours}): not written by hybridtask compile")
+    raise TaskFileError(None, f"{path}: its torques {what}; compile this task, or pass "
+                        "--allow-other-task to apply them anyway")
 
 
 def _compiled_torques(path: Path, system: ContactSystem, profiles: TaskProfiles) -> Array:
-    """The efforts of a compiled MCAP, checked against the task's joints and rate.
+    """The efforts of a compiled MCAP (:func:`_compiled_log`)."""
+    return _compiled_log(path, system, profiles)[0]
+
+
+def _compiled_log(path: Path, system: ContactSystem, profiles: TaskProfiles
+                  ) -> tuple[Array, dict[str, Any]]:
+    """The efforts of a compiled MCAP, checked against the task's joints and rate, and the
+    log's summary.
 
     Every ``/joint_states`` message must list the robot's joints in order, each with a finite
     number as effort [N·m, N], at log times strictly increasing and spaced at the task's rate.
     """
     names = list(system.robot.joint_names)
-    log = read_log(path)
-    if not log.topics.get("/joint_states"):
+    log, messages = read_topic(path, "/joint_states")
+    if not messages:
         raise TaskFileError(None, f"{path}: no /joint_states messages; expected the torques "
                             "`hybridtask compile` writes")
     rows: list[list[float]] = []
     times: list[int] = []
-    for index, (log_time, msg) in enumerate(log.messages("/joint_states")):
+    for index, (log_time, msg) in enumerate(messages):
         where = f"{path}: /joint_states message {index} (log time {log_time} ns)"
         if times and log_time <= times[-1]:
             raise TaskFileError(None, f"{where}: its log time is not after the previous "
@@ -190,7 +237,7 @@ def _compiled_torques(path: Path, system: ContactSystem, profiles: TaskProfiles)
             raise TaskFileError(None, f"{path}: its torques were compiled at {rate:.6g} Hz, the "
                                 f"task runs at {profiles.rate:g} Hz: compile at the task's rate "
                                 "(hybridtask compile without --rate)")
-    return np.asarray(rows, dtype=float)
+    return np.asarray(rows, dtype=float), log.summary
 
 
 def _efforts(msg: object, names: list[str], where: str) -> list[float]:
@@ -217,38 +264,6 @@ def _efforts(msg: object, names: list[str], where: str) -> list[float]:
     return efforts
 
 
-class _HybridController:
-    """(33)/(39) on the nominal model, PD on s, PI on measured λ
-    (docs/model.md#the-two-loops-compile-and-simulate)."""
-
-    def __init__(self, nominal: ContactSystem, profiles: TaskProfiles) -> None:
-        task = nominal.task
-        fb = task.task.feedback
-        robot = nominal.robot
-        self.nominal, self.fb = nominal, fb
-        self.kernels = CoupledKernels(nominal.environment, robot.n, profiles.motion_mask,
-                                      task.task.redundancy.objective)
-        self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
-        self.driven = np.concatenate((~profiles.motion_mask,
-                                      np.ones(6 - nominal.environment.e, dtype=bool)))
-        self.integral = np.zeros(len(self.driven))
-        self.objective_inputs = self.kernels.objective.inputs(
-            task.task.redundancy, nominal.require_initial_state().q)
-
-    def __call__(self, x: State, ref: ReferenceSample, lam_meas: Array, h: float) -> Array:
-        robot, fb = self.nominal.robot, self.fb
-        d = self.nominal.environment.d
-        lam_des = np.concatenate((np.nan_to_num(ref.lambda_A_profile), ref.lambda_R))
-        error = np.where(self.driven, lam_des - lam_meas, 0.0)
-        self.integral += error * h
-        lam_cmd = lam_des + fb.kp_force * error + fb.ki_force * self.integral
-        rt = robot.terms(x.q, x.qdot)
-        ctl = self.kernels.control(rt, x.s, x.sdot, ref.s, ref.sdot, ref.sddot_hold, fb.kp,
-                                   fb.kd, lam_cmd[:d], lam_cmd[d:], x.q, x.qdot,
-                                   self.objective_inputs)
-        return solve_torques(self.qp, ctl).u
-
-
 def _plant_task(nominal: Task, options: SimulationOptions) -> Task:
     """The plant: the nominal task with --set/--scale and the damping scale applied."""
     plant = perturbed_task(nominal, options.set, options.scale)
@@ -259,122 +274,59 @@ def _plant_task(nominal: Task, options: SimulationOptions) -> Task:
     return plant
 
 
-class _Plant:
-    """The simulated system: its initial state, and RK4 steps with the torques held."""
-
-    def __init__(self, system: ContactSystem, profiles: TaskProfiles,
-                 options: SimulationOptions) -> None:
-        self.system, self.options = system, options
-        env = system.environment
-        # The plant starts where the task starts: IK to Γ(s₀) (the same q₀ unless Γ's own
-        # parameters were perturbed).
-        init = system.require_initial_state()
-        if env.d:
-            eig = float(np.linalg.eigvalsh(env.terms(init.s, init.sdot).B_E).min())
-            if not eig > 0:
-                changed = sorted({*options.set, *options.scale})
-                raise TaskFileError(None, f"the plant's environment inertia B_E is not "
-                                    f"positive definite at s₀ (smallest eigenvalue {eig:.3g}) "
-                                    f"after --set/--scale of {', '.join(changed) or 'nothing'}")
-        self.x0 = State(init.q, init.qdot, init.s, init.sdot)
-        self.kernels = CoupledKernels(env, system.robot.n, profiles.motion_mask, "min_torque")
-        self.fused = SampleKernels(system, profiles.motion_mask, "min_torque",
-                                   with_control=False, drift_control=options.drift_control)
-
-    def evaluate(self, x: State, u: Array) -> tuple[ForwardDynamics, Array]:
-        """The plant's forward dynamics (26)–(29) at x under u, and its powers [W]."""
-        return self.kernels.forward(self.system.robot.terms(x.q, x.qdot), x.s, x.sdot, u)
-
-    def advance(self, x: State, u: Array, h: float
-                ) -> tuple[State, ForwardDynamics, Array, float, float]:
-        """``substeps`` RK4 steps over h [s]: the new state, the dynamics at x under u, their
-        work, the last drift and the velocity residual (15) at the new state."""
-        return self.fused.steps(x, u, h / self.options.substeps, self.options.substeps)
-
-
-class _Record:
-    """The time series and checks of a simulation, and its MCAP log."""
+class _Series:
+    """The time series of a simulation (:class:`SimulationResult`'s arrays), its checks and
+    its energy account: an observer of the run's blocks."""
 
     KEYS = ("t", "s", "s_des", "sdot", "lam", "lam_des", "u", "q", "qdot", "F", "coupling",
             "energy", "energy_residual")
 
-    def __init__(self, plant: _Plant, nominal: ContactSystem, profiles: TaskProfiles,
-                 tracker: CheckTracker, log: Output | None) -> None:
-        self.plant, self.nominal, self.tracker, self.log = plant, nominal, tracker, log
-        env = plant.system.environment
+    def __init__(self, plant: Plant, tracker: CheckTracker, context: CheckContext) -> None:
+        self.plant, self.tracker, self.context = plant, tracker, context
+        self.energy = EnergyAccount(plant.system, plant.x0)
         self.rows: dict[str, list[Array]] = {key: [] for key in self.KEYS}
-        self.motion_driven = np.concatenate((np.ones(env.k, dtype=bool), profiles.motion_mask))
-        self.force_driven = np.concatenate((~profiles.motion_mask,
-                                            np.ones(6 - env.e, dtype=bool)))
-        self.work = np.zeros(4)
-        self.abs_contact = self.abs_input = 0.0
-        self.E0 = plant.system.energies(*plant.x0)
-        self.writer: McapLogWriter | None = None
-        self.pending: list[tuple[float, dict[str, float]]] = []  # samples not yet tracked
+        self.last = plant.x0
 
-    def add_work(self, work: Array) -> None:
-        self.work += work
-        self.abs_contact += abs(work[2])
-        self.abs_input += abs(work[0])
+    def add(self, block: PlantBlock) -> None:
+        ref, x, step = block.reference, block.start, block.step
+        work, residual = self.energy.add_rows(x, block.works)
+        lam_des = np.hstack((ref.lambda_A_profile, ref.lambda_R))
+        for key, value in (("t", ref.t), ("s", x["s"]), ("s_des", ref.s), ("sdot", x["sdot"]),
+                           ("lam", step["lambda"]), ("lam_des", lam_des), ("u", block.u),
+                           ("q", x["q"]), ("qdot", x["qdot"]), ("F", step["F"]),
+                           ("coupling", block.coupling), ("energy", work),
+                           ("energy_residual", residual)):
+            self.rows[key].append(value)
+        for check in SIMULATION_CHECKS:
+            self.tracker.update_many(check.name, block.checks[check.name], block.t,
+                                     functools.partial(check.detail, block, self.context))
+        i = len(block) - 1
+        self.last = State(x["q"][i], x["qdot"][i], x["s"][i], x["sdot"][i])
 
-    def sample(self, ref: ReferenceSample, x: State, u: Array, coupling: float,
-               fd: ForwardDynamics, velocity: float | None) -> None:
-        """Record the plant at a control sample, with its dynamics fd under the torque u and
-        its velocity residual (15) (None: computed here)."""
-        system = self.plant.system
-        robot, env = system.robot, system.environment
-        if velocity is None:
-            velocity = system.velocity_residual(robot.terms(x.q, x.qdot), env.terms(x.s, x.sdot),
-                                                x.qdot, x.sdot)
-        lam = np.concatenate((fd.lambda_A, fd.lambda_R))
-        lam_des = np.concatenate((ref.lambda_A_profile, ref.lambda_R))
-        E = system.energies(*x)
-        w = self.work
-        residual = (w[0] - (E[0] - self.E0[0]) - w[1] - w[2], w[2] - (E[1] - self.E0[1]) - w[3])
-        for key, value in (("t", ref.t), ("s", x.s), ("s_des", ref.s), ("sdot", x.sdot),
-                           ("lam", lam), ("lam_des", lam_des), ("u", u), ("q", x.q),
-                           ("qdot", x.qdot), ("F", fd.F), ("coupling", coupling),
-                           ("energy", w.copy()), ("energy_residual", np.array(residual))):
-            self.rows[key].append(np.asarray(value, dtype=float))
-        checks = {
-            "coupling_residual": coupling,
-            "velocity_residual": velocity,
-            "torque_limit_ratio": float(np.max(np.abs(u) / robot.effort_limit)),
-            "sim_s_tracking": float(np.max(np.abs(x.s - ref.s)[self.motion_driven],
-                                           initial=0.0)),
-            "sim_lambda_tracking": float(np.max(np.abs(lam - np.nan_to_num(lam_des))[
-                self.force_driven], initial=0.0)),
-        }
-        self.pending.append((ref.t, checks))
-        if len(self.pending) >= BLOCK:
-            self.track()
-        if self.log is not None:
-            checks = {k: v for k, v in checks.items() if k != "velocity_residual"}
-            desired = desired_values(self.nominal, ref, ref.lambda_A)
-            if self.writer is None:
-                self.writer = open_log(self.log, system, tuple(checks), tuple(desired))
-            self.writer.write_sample(
-                ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(system, x),
-                s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
-                lambda_R=fd.lambda_R, desired=desired, checks=checks)
+    def arrays(self) -> dict[str, Array]:
+        return {key: np.concatenate(v) for key, v in self.rows.items()}
 
-    def track(self) -> None:
-        """The checks of the samples recorded since the last call, one pass per check."""
-        pending, self.pending = self.pending, []
-        if not pending:
-            return
-        times = [t for t, _ in pending]
-        for name in pending[0][1]:
-            self.tracker.update_many(name, [c[name] for _, c in pending], times)
 
-    def energy_checks(self) -> None:
-        """The energy balance over the whole simulation (docs/model.md#energy-balance)."""
-        res = self.rows["energy_residual"][-1]
-        self.tracker.update("energy_balance_robot", abs(res[0]) / max(
-            self.abs_contact + self.abs_input, 1e-12), None)
-        if self.plant.system.environment.d:
-            self.tracker.update("energy_balance_environment",
-                                abs(res[1]) / max(self.abs_contact, 1e-12), None)
+class _Log:
+    """The simulation's MCAP log, a block at a time: an observer of the run's blocks."""
+
+    def __init__(self, output: Output, plant: ContactSystem, nominal: ContactSystem) -> None:
+        self.system = plant
+        self.names = tuple(c.name for c in SIMULATION_CHECKS if c.logged)
+        self.writer = open_log(output, plant, self.names, desired_names(nominal))
+
+    def add(self, block: PlantBlock) -> None:
+        x, st, ref = block.start, block.step, block.reference
+        env = self.system.environment.terms_batch(x["s"], np.zeros_like(x["s"]))
+        positions, quaternions = frame_poses(self.system, x["q"], env.position, env.rotation)
+        d = self.system.environment.d
+        self.writer.write_block(
+            block.t, q=x["q"], qdot=x["qdot"], qddot=st["qddot"], u=block.u,
+            frame_positions=positions, frame_quaternions=quaternions,
+            s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
+            lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:],
+            desired=desired_rows(ref.s, ref.sdot, ref.lambda_A, ref.lambda_R),
+            checks=np.column_stack([block.checks[name] for name in self.names]))
 
 
 def simulate_task(source: str | Path | Task, options: SimulationOptions = SimulationOptions(),
@@ -399,68 +351,54 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
                        duration=options.duration)
     require_work(profiles, options.substeps, options.max_steps,
                  nominal_task.task.timing_location if options.duration is None else None)
-    plant = _Plant(build_system(plant_task), profiles, options)
-    torques = (_torque_source(nominal_task, options, profiles)
-               if options.controller == "feedforward" else None)
-    hybrid = _HybridController(nominal, profiles) if options.controller == "hybrid" else None
+    hybrid = options.controller == "hybrid"
+    plant = Plant(build_system(plant_task), profiles, substeps=options.substeps,
+                  drift_control=options.drift_control,
+                  changed=sorted({*options.set, *options.scale}),
+                  law_objective=nominal_task.task.redundancy.objective if hybrid else None)
+    torques = None if hybrid else _torque_source(nominal, options, profiles)
     tracker = CheckTracker(check_tolerances(nominal_task.checks.tolerances,
                                             nominal_task.checks.tolerance_locations,
                                             [c.name for c in nominal_task.checks.constraints]))
     inputs = (*nominal_task.input_files, *(() if options.torques is None else (options.torques,)))
     target = None if log is None else plan_log(log, inputs, force)
-    record = _Record(plant, nominal, profiles, tracker, target)
+    context = check_context(plant.system, profiles)
+    series = _Series(plant, tracker, context)
     h = 1.0 / profiles.rate
-    x, coupling, velocity = plant.x0, 0.0, None
-    lam_meas = np.zeros(6 - plant.system.environment.k)
+    references = reference_blocks(profiles, nominal.environment, forces=target is not None,
+                                  block=BLOCK)
+    if torques is not None:
+        blocks = feedforward_blocks(plant, references, torques, profiles.samples, h, context)
+    else:
+        blocks = hybrid_blocks(plant, HybridController(nominal, profiles), references,
+                               profiles.samples, h, context)
+    writer: _Log | None = None
     try:
-        for i, ref in enumerate(reference_trajectory(profiles, nominal.environment,
-                                                     forces=target is not None)):
-            if i % BLOCK == 0:
-                raise_if_interrupted()
-            if hybrid is not None:
-                u = hybrid(x, ref, lam_meas, h)
-            else:
-                assert torques is not None
-                u = next(torques)
-            if i == profiles.samples - 1:
-                record.sample(ref, x, u, coupling, plant.evaluate(x, u)[0], velocity)
-                break
-            x_next, fd, work, coupling_next, velocity_next = plant.advance(x, u, h)
-            record.sample(ref, x, u, coupling, fd, velocity)
-            x, coupling, velocity = x_next, coupling_next, velocity_next
-            record.add_work(work)
-            if hybrid is not None:
-                lam_meas = _measured_lambda(plant, nominal, x, u)
-            if progress is not None:
-                progress(i + 1, profiles.samples)
-        record.track()
-        if record.writer is not None:
-            record.writer.close({"task": nominal_task.name, "controller": options.controller,
+        observers: list[Observer[PlantBlock]] = [series]
+        if target is not None:
+            writer = _Log(target, plant.system, nominal)
+            observers.append(writer)
+        run_blocks(blocks, observers, profiles.samples, progress)
+        if writer is not None:
+            writer.writer.close({"task": nominal_task.name, "controller": options.controller,
                                  "checks": [c.to_dict() for c in tracker.results()]})
     except BaseException:
-        if record.writer is not None:
-            record.writer.abort()
+        if writer is not None:
+            writer.writer.abort()
         raise
-    record.energy_checks()
-    arrays = {key: np.array(v) for key, v in record.rows.items()}
+    series.energy.track(tracker, series.last)
     env_p, robot_p = plant.system.environment, plant.system.robot
+    energy = series.energy
     return SimulationResult(
-        task=nominal_task.name, controller=options.controller, **arrays,
+        task=nominal_task.name, controller=options.controller, **series.arrays(),
         checks=tracker.results(), coordinate_names=env_p.names,
-        force_names=env_p.force_names, motion_driven=record.motion_driven,
-        force_driven=record.force_driven, joint_names=robot_p.joint_names,
+        force_names=env_p.force_names, motion_driven=context.tracked_s.copy(),
+        force_driven=np.concatenate((context.force_driven, np.ones(context.reactions,
+                                                                   dtype=bool))),
+        joint_names=robot_p.joint_names,
         effort_limit=robot_p.effort_limit.copy(), parameters=dict(plant_task.parameters),
         nominal_parameters=dict(nominal_task.parameters),
         elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate,
-        extra={"work": record.work.tolist(), "energy_scale": max(record.abs_contact, 1e-12),
+        extra={"work": energy.work.tolist(), "energy_scale": max(energy.abs_contact, 1e-12),
                "robot_damping_scale": options.robot_damping_scale},
     )
-
-
-def _measured_lambda(plant: _Plant, nominal: ContactSystem, x: State, u: Array) -> Array:
-    """The controller's force measurement: λ of the plant's wrench (under the torque held)
-    seen through the nominal model's Y = [Y_A Y_R] at the measured s."""
-    fd, _ = plant.evaluate(x, u)
-    env = nominal.environment.terms(x.s, x.sdot)
-    Y = np.column_stack((env.Y_A, env.Y_R))
-    return np.asarray(np.linalg.lstsq(Y, fd.F, rcond=None)[0], dtype=float)

@@ -33,7 +33,7 @@ library the SDK's. Chunks are zstd-compressed, with chunk, data-section, summary
 CRCs. A NaN or inf is never written: it raises :class:`~hybridtask.errors.NumericalError`.
 """
 
-from hybridtask.log.reader import LogContents, log_arrays, read_log, summarize_log
+from hybridtask.log.reader import LogContents, log_arrays, read_log, read_topic, summarize_log
 from hybridtask.log.topics import TOPICS
 from hybridtask.log.writer import SUMMARY_METADATA, McapLogWriter, default_library
 
@@ -49,5 +49,6 @@ __all__ = [
     "default_library",
     "log_arrays",
     "read_log",
+    "read_topic",
     "summarize_log",
 ]

@@ -13,6 +13,7 @@ import io
 import json
 import mmap
 import os
+import struct
 import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +23,9 @@ from typing import IO, Any, Literal, cast
 import lz4.frame
 import numpy as np
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import RecordLengthLimitExceeded
+from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     Channel,
@@ -36,7 +39,7 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import CRCValidationError, StreamReader
 
 from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
 from hybridtask.inputs import open_input
@@ -44,7 +47,7 @@ from hybridtask.log.decode import decoder, message_fields
 from hybridtask.log.writer import SUMMARY_METADATA
 
 __all__ = ["MAX_CHUNK_BYTES", "MAX_COMPRESSION_RATIO", "MAX_RECORD_BYTES", "LogContents",
-           "log_arrays", "read_log", "summarize_log"]
+           "log_arrays", "read_log", "read_topic", "summarize_log"]
 
 # Our writer closes a chunk at 1 MiB and the mcap CLI at 4 MiB; 64 MiB leaves room for other
 # writers while bounding what one chunk takes to decompress and split into records.
@@ -207,19 +210,63 @@ def _unzstd(data: bytes, size: int) -> bytes:
     return bytes(out)
 
 
+class _Reader(StreamReader):
+    """mcap's stream reader, its message indexes skipped unparsed (they are read for the
+    data section's CRC, but the messages themselves are in the chunks)."""
+
+    def _read_record(self, opcode: int, length: int) -> McapRecord | None:
+        if opcode == Opcode.MESSAGE_INDEX:
+            self._stream.read(length)
+            return None
+        return super()._read_record(opcode, length)
+
+
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+
+
+def _chunk_records(chunk: Chunk, index: int) -> Iterator[McapRecord]:
+    """The records of a decompressed chunk, its CRC checked (mcap's ``breakup_chunk``, with
+    messages split by ``struct`` rather than by a stream: ~1 µs a message)."""
+    data = chunk.data
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(expected=chunk.uncompressed_crc, actual=zlib.crc32(data),
+                                 record=chunk)
+    at, size = 0, len(data)
+    while at < size:
+        if at + 9 > size:
+            raise ValueError(f"chunk {index} ends inside a record's header")
+        opcode, length = _RECORD.unpack_from(data, at)
+        at += 9
+        end = at + length
+        if end > size:
+            raise ValueError(f"chunk {index}: a record of {length:,} bytes runs past its end")
+        if opcode == Opcode.MESSAGE:
+            if length < _MESSAGE.size:
+                raise ValueError(f"chunk {index}: a message record of {length} bytes")
+            channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(data, at)
+            yield Message(channel_id=channel_id, log_time=log_time,
+                          data=data[at + _MESSAGE.size:end], publish_time=publish_time,
+                          sequence=sequence)
+        elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+            stream = ReadDataStream(io.BytesIO(data[at:end]))
+            yield Channel.read(stream) if opcode == Opcode.CHANNEL else Schema.read(stream)
+        at = end
+
+
 def _records(buf: mmap.mmap) -> Iterator[McapRecord]:
     """Every record of the log in file order, each chunk's records in place of the chunk.
 
     The stream reader checks the chunk CRCs and the data section's CRC (which covers the
     header, attachments and metadata); no record above MAX_RECORD_BYTES is read.
     """
-    reader = StreamReader(cast(IO[bytes], _MapStream(buf)), emit_chunks=True,
-                          validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
+    reader = _Reader(cast(IO[bytes], _MapStream(buf)), emit_chunks=True,
+                     validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
     chunks = 0
     for record in reader.records:
         if isinstance(record, Chunk):
             chunks += 1
-            yield from breakup_chunk(_inflate(record, chunks), validate_crc=True)
+            yield from _chunk_records(_inflate(record, chunks), chunks)
         else:
             yield record
 
@@ -255,8 +302,12 @@ def _check_summary_crc(buf: mmap.mmap, footer: Footer) -> None:
         raise CRCValidationError(expected=footer.summary_crc, actual=actual, record=footer)
 
 
-def _scan(path: Path, buf: mmap.mmap) -> LogContents:
+def _scan(path: Path, buf: mmap.mmap, topic: str | None = None
+          ) -> tuple[LogContents, list[tuple[int, Any]]]:
+    """The log's contents and the messages of ``topic`` (log time [ns], decoded)."""
     library = ""
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    kept: list[tuple[int, int, bytes]] = []
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     counts: dict[int, int] = {}
@@ -272,12 +323,16 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
             counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
             start = record.log_time if start is None else min(start, record.log_time)
             end = record.log_time if end is None else max(end, record.log_time)
+            if record.channel_id in decoders:
+                kept.append((record.channel_id, record.log_time, record.data))
         elif isinstance(record, Header):
             library = record.library
         elif isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
             channels[record.id] = record
+            if record.topic == topic:
+                decoders[record.id] = decoder(record, schemas.get(record.schema_id))
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
         elif isinstance(record, Attachment):
@@ -318,7 +373,7 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
         attachments=attachments, media_types=media_types, topics=topics,
         schema_names=schema_names, schemas=topic_schemas, fields=topic_fields,
         start_time=start or 0, end_time=end or 0,
-    )
+    ), [(log_time, decoders[cid](data)) for cid, log_time, data in kept]
 
 
 def read_log(path: str | os.PathLike[str]) -> LogContents:
@@ -327,10 +382,22 @@ def read_log(path: str | os.PathLike[str]) -> LogContents:
     Raises:
         TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
     """
+    return read_topic(path, None)[0]
+
+
+def read_topic(path: str | os.PathLike[str], topic: str | None
+               ) -> tuple[LogContents, list[tuple[int, Any]]]:
+    """:func:`read_log`, and in the same pass every message on ``topic`` as
+    :meth:`LogContents.messages` gives them: ``(log_time ns, message as a dict)`` in file
+    order (none if the log has no such topic).
+
+    Raises:
+        TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
+    """
     p = Path(path)
     try:
         with _mapped(p) as buf:
-            return _scan(p, buf)
+            return _scan(p, buf, topic)
     except HybridTaskError:
         raise
     except Exception as e:

@@ -206,6 +206,7 @@ class EnvironmentModel:
         self._terms_eval = BufferedFunction(self._terms_fn)
         self._terms_batches: dict[int, BufferedFunction] = {}
         self._energy_eval = BufferedFunction(self._energy_fn)
+        self._energy_batches: dict[int, BufferedFunction] = {}
 
     # -- construction -------------------------------------------------------------------------
 
@@ -530,6 +531,20 @@ class EnvironmentModel:
                 raise self.non_finite_error(finding, s, sdot)
         k, p, w = values
         return EnvironmentEnergy(float(k), float(p), float(w))
+
+    def energy_batch(self, s: ArrayLike, sdot: ArrayLike) -> NDArray[np.float64]:
+        """:meth:`energy` at N states (N, e) at once: (N, 3) K_E, P_E [J], dissipated power
+        [W], one evaluation of the function over the N states."""
+        S, Sd = np.atleast_2d(np.asarray(s, dtype=float)), np.atleast_2d(np.asarray(sdot,
+                                                                                    dtype=float))
+        n = len(S)
+        if n not in self._energy_batches:
+            self._energy_batches[n] = BufferedFunction(self._energy_fn.map(n))
+        x = np.vstack((S.T, Sd.T, np.repeat(self.p_values[:, None], n, axis=1)))
+        values = self._energy_batches[n](x).reshape((n, 3))  # one state a row
+        for i in np.flatnonzero(~np.isfinite(values).all(axis=1)):
+            self.energy(S[i], Sd[i])  # raises where the state is finite
+        return values
 
     def symbolic_terms(self) -> SymbolicTerms:
         """The expressions behind :meth:`terms`, in the symbols :attr:`s_symbol`, ṡ and

@@ -81,6 +81,17 @@ class ContactSystem:
         return (robot.kinetic_energy(q, qdot) + robot.potential_energy(q),
                 e.kinetic + e.potential)
 
+    def energies_each(self, q: NDArray[np.float64], qdot: NDArray[np.float64],
+                      s: NDArray[np.float64], sdot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """:meth:`energies` at N states, one row each (N, 2) [J]."""
+        robot = self.robot
+        E = self.environment.energy_batch(s, sdot)
+        out = np.empty((len(q), 2))
+        out[:, 0] = [robot.kinetic_energy(a, b) + robot.potential_energy(a)
+                     for a, b in zip(q, qdot, strict=True)]
+        out[:, 1] = E[:, 0] + E[:, 1]
+        return out
+
     def velocity_residual(self, robot: RobotTerms, env: EnvironmentTerms, qdot: ArrayLike,
                           sdot: ArrayLike) -> float:
         """‖J q̇ − T ṡ‖ of (15)."""

@@ -1,10 +1,12 @@
 """The checks computed at every sample, one object each (docs/model.md#checks).
 
-A :class:`SampleCheck` has a definition in the catalogue (:data:`CATALOGUE`: name, bound,
-tolerance, unit, description), the names it reports (some checks report one value per
-constraint, some apply only to some tasks), and ``compute``: its values over a block of
-samples, as arrays. Adding a per-sample check is one class here and one line in
-:data:`SAMPLE_CHECKS` (and its catalogue entry).
+A :class:`SampleCheck` (compile's) or a :class:`SimulationCheck` (simulate's) has a
+definition in the catalogue (:data:`CATALOGUE`: name, bound, tolerance, unit, description),
+the names it reports (some checks report one value per constraint, some apply only to some
+tasks), and ``compute``: its values over a block of samples, as arrays. Adding a per-sample
+check is one class here and one line in :data:`SAMPLE_CHECKS` or :data:`SIMULATION_CHECKS`
+(and its catalogue entry). The tracking errors of both are :func:`s_tracking_errors` and
+:func:`lambda_tracking_errors`.
 """
 
 from __future__ import annotations
@@ -22,10 +24,12 @@ from hybridtask.run.checks import CATALOGUE, CheckDefinition, conditioning_each,
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
     from hybridtask.run.blocks import CompiledBlock
+    from hybridtask.run.loop import PlantBlock
     from hybridtask.run.reference import TaskProfiles
 
-__all__ = ["SAMPLE_CHECKS", "CheckContext", "SampleCheck", "check_context",
-           "sample_check_names"]
+__all__ = ["SAMPLE_CHECKS", "SIMULATION_CHECKS", "CheckContext", "SampleCheck",
+           "SimulationCheck", "check_context", "lambda_tracking_errors", "s_tracking_errors",
+           "sample_check_names", "torque_limit_ratios"]
 
 Array = NDArray[np.float64]
 
@@ -50,6 +54,31 @@ def check_context(system: ContactSystem, profiles: TaskProfiles) -> CheckContext
                         tuple(j for j, m in enumerate(profiles.modes) if m == "both"),
                         ContactConstraints(system.task.checks.constraints, env), env.names_D,
                         6 - env.e)
+
+
+def s_tracking_errors(s: Array, s_des: Array, context: CheckContext) -> Array:
+    """max |s − s_des| over the motion-tracked coordinates, per row (N,) [m or rad]."""
+    return np.max(np.abs(s - s_des)[:, context.tracked_s], axis=1, initial=0.0)
+
+
+def lambda_tracking_errors(lam: Array, lambda_A: Array, lambda_R: Array,
+                           context: CheckContext) -> Array:
+    """max |λ − λ_des| over the force-driven λ_A and every λ_R, per row (N,) [N or N·m];
+    ``lambda_A`` (N, d) is read only where force-driven."""
+    d = len(context.force_driven)
+    error = np.hstack(((lam[:, :d] - lambda_A)[:, context.force_driven], lam[:, d:] - lambda_R))
+    return np.max(np.abs(error), axis=1, initial=0.0)
+
+
+def torque_limit_ratios(u: Array, context: CheckContext) -> Array:
+    """max |u_i| / effort limit_i per row (N,)."""
+    return np.max(np.abs(u) / context.robot.effort_limit, axis=1)
+
+
+def _torque_detail(u: Array, context: CheckContext) -> str:
+    robot = context.robot
+    j = int(np.argmax(np.abs(u) / robot.effort_limit))
+    return f"joint {robot.joint_names[j]} ({u[j]:.4g} N·m)"
 
 
 class SampleCheck:
@@ -120,12 +149,10 @@ class TorqueLimitRatio(SampleCheck):
     name = "torque_limit_ratio"
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        return {self.name: np.max(np.abs(block.u) / context.robot.effort_limit, axis=1)}
+        return {self.name: torque_limit_ratios(block.u, context)}
 
     def detail(self, block: CompiledBlock, context: CheckContext, i: int) -> str:
-        robot, u = context.robot, block.u[i]
-        j = int(np.argmax(np.abs(u) / robot.effort_limit))
-        return f"joint {robot.joint_names[j]} ({u[j]:.4g} N·m)"
+        return _torque_detail(block.u[i], context)
 
 
 class VelocityLimitRatio(SampleCheck):
@@ -161,8 +188,7 @@ class STracking(SampleCheck):
     name = "s_tracking"
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        error = np.abs(block.start["s"] - block.reference.s)[:, context.tracked_s]
-        return {self.name: np.max(error, axis=1, initial=0.0)}
+        return {self.name: s_tracking_errors(block.start["s"], block.reference.s, context)}
 
 
 class LambdaTracking(SampleCheck):
@@ -171,12 +197,8 @@ class LambdaTracking(SampleCheck):
     name = "lambda_tracking"
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        d = len(context.force_driven)
-        lam = block.step["lambda"]
-        error = np.hstack((
-            (lam[:, :d] - block.lambda_profile)[:, context.force_driven],
-            lam[:, d:] - block.reference.lambda_R))
-        return {self.name: np.max(np.abs(error), axis=1, initial=0.0)}
+        return {self.name: lambda_tracking_errors(block.step["lambda"], block.lambda_profile,
+                                                  block.reference.lambda_R, context)}
 
 
 class ModeMismatch(SampleCheck):
@@ -235,3 +257,71 @@ SAMPLE_CHECKS: tuple[SampleCheck, ...] = (
 def sample_check_names(context: CheckContext) -> tuple[str, ...]:
     """The names of the per-sample checks of a task, in their logged order."""
     return tuple(name for check in SAMPLE_CHECKS for name in check.names(context))
+
+
+class SimulationCheck:
+    """One check of simulate evaluated at every control sample of the plant."""
+
+    name: str
+    logged = True  # on /checks of the simulation's log
+
+    @property
+    def definition(self) -> CheckDefinition:
+        return CATALOGUE[self.name]
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        """Its value at each sample of the block."""
+        raise NotImplementedError
+
+    def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
+        """A short explanation of its value at sample i of the block."""
+        return ""
+
+
+class PlantCouplingResidual(SimulationCheck):
+    """The coupling error each step left before its restoration (drift control)."""
+
+    name = "coupling_residual"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        return block.coupling
+
+
+class PlantVelocityResidual(SimulationCheck):
+    name = "velocity_residual"
+    logged = False
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        return block.velocity_residual
+
+
+class PlantTorqueLimitRatio(SimulationCheck):
+    name = "torque_limit_ratio"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        return torque_limit_ratios(block.u, context)
+
+    def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
+        return _torque_detail(block.u[i], context)
+
+
+class SimSTracking(SimulationCheck):
+    name = "sim_s_tracking"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        return s_tracking_errors(block.start["s"], block.reference.s, context)
+
+
+class SimLambdaTracking(SimulationCheck):
+    name = "sim_lambda_tracking"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
+        return lambda_tracking_errors(block.step["lambda"], block.reference.lambda_A_profile,
+                                      block.reference.lambda_R, context)
+
+
+#: Every per-sample check of simulate, in the order they are tracked (and logged).
+SIMULATION_CHECKS: tuple[SimulationCheck, ...] = (
+    PlantCouplingResidual(), PlantVelocityResidual(), PlantTorqueLimitRatio(), SimSTracking(),
+    SimLambdaTracking(),
+)

@@ -35,7 +35,7 @@ from hybridtask.model.robot_terms import (
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.state import State, Work
 
-__all__ = ["Chain", "ChainOutput", "SampleKernels", "StepOutput"]
+__all__ = ["Chain", "ChainOutput", "HybridChain", "PlantChain", "SampleKernels", "StepOutput"]
 
 Array = NDArray[np.float64]
 Sym = TypeVar("Sym", ca.SX, ca.MX)
@@ -88,9 +88,10 @@ class SampleKernels:
 
     def __init__(self, system: ContactSystem, motion_mask: ArrayLike, objective: str, *,
                  compile_c: bool = True, with_control: bool = True,
-                 drift_control: bool = True) -> None:
+                 drift_control: bool = True, with_measurement: bool = False) -> None:
         """``drift_control``: each step ends on the coupling (else it only measures its
-        drift); ``with_control``: also the hybrid law's function."""
+        drift); ``with_control``: also the hybrid law's function; ``with_measurement``: also
+        the force measurement of :class:`HybridChain`."""
         robot, env = system.robot, system.environment
         n, e, k, d = robot.n, env.e, env.k, env.d
         self.n, self.e, self.k, self.d = n, e, k, d
@@ -126,12 +127,18 @@ class SampleKernels:
         fns = [self._build_step(pose, env_fn, forward_fn, robot_in, drift_control)]
         if with_control:
             fns.append(self._build_control(pose, control_fn, robot_in, p, r))
+        if with_measurement:
+            Y = ca.Function("Y", [env.s_symbol, env.sdot_symbol, p],
+                            [ca.horzcat(sym.Y_A, sym.Y_R)])
+            fns.append(self._build_measurement(forward_fn, robot_in, Y, p, r))
         compiled = compiled_functions(fns) if compile_c else fns
         self._step = _Call(compiled[0], self._step_sizes)
         self._chains: dict[int, Chain] = {}
         self._repeats: dict[int, tuple[BufferedFunction, int]] = {}
         if with_control:
             self._control = _Call(compiled[1], self._control_sizes)
+        if with_measurement:
+            self._measurement: ca.Function = compiled[-1]
 
     def _build_control(self, pose: Callable[..., tuple[ca.SX, ca.SX, ca.SX]],
                        control_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
@@ -152,6 +159,24 @@ class SampleKernels:
                             for o in self.coupled._control.shapes]
         return ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, w, p, r)],
                            [ca.densify(ca.vertcat(*outs))], {"cse": True})
+
+    def _build_measurement(self, forward_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
+                           Y: ca.Function, p: ca.SX, r: ca.SX) -> ca.Function:
+        """The hybrid controller's force measurement: the wrench F (25) at (q, q̇, s, ṡ) under
+        u, seen through another model's Y = [Y_A Y_R] at s (least squares, by QR)."""
+        n, e, k = self.n, self.e, self.k
+        q, qd = ca.SX.sym("q", n), ca.SX.sym("qd", n)
+        s, sd, u = ca.SX.sym("s", e), ca.SX.sym("sd", e), ca.SX.sym("u", n)
+        p_model = ca.SX.sym("p_model", self._n_p)
+        out = forward_fn(ca.vertcat(*robot_in(q, qd, s, sd, r), u, p))
+        F = out[n + e + 6 - k:n + e + 12 - k]
+        if k == 6:
+            lam = ca.SX(0, 1)
+        else:
+            Qy, Ry = ca.qr(Y(s, sd, p_model))
+            lam = ca.solve(Ry, ca.mtimes(Qy.T, F))
+        return ca.Function("measured_lambda", [ca.vertcat(q, qd, s, sd, u, p, r, p_model)],
+                           [ca.densify(lam)], {"cse": True})
 
     def _build_step(self, pose: Callable[..., tuple[ca.MX, ca.MX, ca.MX]],
                     env_fn: ca.Function, forward_fn: ca.Function,
@@ -230,12 +255,8 @@ class SampleKernels:
         step's drift and ‖J q̇ − T ṡ‖ (15) after it."""
         if count not in self._repeats:
             nx = 2 * self.n + 2 * self.e
-            xs = ca.MX.sym("x", nx)
-            c = ca.MX.sym("c", self._step.fn.nnz_in(0) - nx)
-            out = self._step.fn(ca.vertcat(xs, c))
-            many = ca.Function("step", [xs, c], [out[:nx], out[nx:]]).mapaccum(
-                "steps", count)
-            v = ca.MX.sym("v", nx + c.numel())
+            many = self.substeps(count)
+            v = ca.MX.sym("v", self._step.fn.nnz_in(0))
             X_, Y_ = many(v[:nx], v[nx:])
             self._repeats[count] = (BufferedFunction(ca.Function(
                 "steps_buffered", [v], [ca.vertcat(X_[:, -1], ca.vec(Y_))])), nx)
@@ -250,6 +271,15 @@ class SampleKernels:
                                 y[a + 6 - e:a + 12 - e])
         return (state, first, Y[:, at:at + 4].sum(axis=0), float(Y[-1, -2]),
                 float(Y[-1, -1]))
+
+    def substeps(self, count: int) -> ca.Function:
+        """``count`` RK4 steps: (x = (q, q̇, s, ṡ), c = (u, h, p, r)) ↦ (the state after each
+        step, each step's other outputs), one column per step (a mapaccum of the step)."""
+        nx = 2 * self.n + 2 * self.e
+        xs = ca.MX.sym("x", nx)
+        c = ca.MX.sym("c", self._step.fn.nnz_in(0) - nx)
+        out = self._step.fn(ca.vertcat(xs, c))
+        return ca.Function("step", [xs, c], [out[:nx], out[nx:]]).mapaccum("steps", count)
 
     def chain(self, samples: int) -> Chain:
         """The law, the torques and the step for ``samples`` consecutive samples, one call."""
@@ -370,3 +400,120 @@ def _unpack(Y: Array, layout: list[tuple[str, tuple[int, int, tuple[int, ...]]]]
         out[name] = (block.reshape((len(Y), shape[1], shape[0])).swapaxes(1, 2)
                      if len(shape) == 2 else block)
     return out
+
+
+class PlantOutput(NamedTuple):
+    """Consecutive control periods of the plant, one row each."""
+
+    ends: Array  # (N, ·) the state after the period: q, q̇, s, ṡ (then the chain's extra)
+    start: dict[str, Array]  # at the period's start under its u: qddot, sddot, lambda, F
+    work: Array  # (N, 4) over the period (:class:`Work`'s order) [J]
+    drift: Array  # (N,) the coupling error the period's last step left, before restoration
+    velocity_residual: Array  # (N,) ‖J q̇ − T ṡ‖ (15) after the period
+    u: Array  # (N, n) the torques held over each period [N·m]
+
+
+def _plant_rows(kernels: SampleKernels, count: int, Y: Array, ends: Array, u: Array
+                ) -> PlantOutput:
+    """The outputs of :meth:`SampleKernels.substeps` of N periods, Y (N, count, ·), as rows:
+    the dynamics at the period's start, the summed work, the last drift and residual (15)."""
+    n, e, d = kernels.n, kernels.e, kernels.d
+    first, a = Y[:, 0], n + e + d
+    at = sum(kernels._step_sizes[4:8])
+    start = {"qddot": first[:, :n], "sddot": first[:, n:n + e],
+             "lambda": first[:, n + e:a + 6 - e], "F": first[:, a + 6 - e:a + 12 - e]}
+    # the work summed as SampleKernels.steps sums it (one step after the other)
+    return PlantOutput(ends, start, Y[:, :, at:at + 4].sum(axis=1), Y[:, -1, -2].copy(),
+                       Y[:, -1, -1].copy(), u)
+
+
+class PlantChain:
+    """The plant over N control periods under given torques, one call: each period
+    ``count`` RK4 steps of h/count with its u held (:meth:`SampleKernels.steps`, chained by
+    ``Function.mapaccum``: no code is generated for it)."""
+
+    def __init__(self, kernels: SampleKernels, count: int, samples: int) -> None:
+        n, nx = kernels.n, 2 * kernels.n + 2 * kernels.e
+        self.kernels, self.count, self.samples, self._nx = kernels, count, samples, nx
+        many = kernels.substeps(count)
+        x, u = ca.MX.sym("x", nx), ca.MX.sym("u", n)
+        c = ca.MX.sym("c", 1 + kernels._p.size)  # h/count, p, r
+        X, Y = many(x, ca.vertcat(u, c))
+        chain = ca.Function("period", [x, u, c], [X[:, -1], ca.vec(Y)]).mapaccum(
+            "plant", samples)
+        v = ca.MX.sym("v", nx + n * samples + c.numel())
+        Xs, Ys = chain(v[:nx], ca.reshape(v[nx:nx + n * samples], n, samples),
+                       v[nx + n * samples:])
+        self._call = BufferedFunction(ca.Function("plant_buffered", [v], [ca.vertcat(
+            ca.vec(Xs), ca.vec(Ys))]))
+
+    def __call__(self, x: Array, u: Array, h: float) -> PlantOutput:
+        """From x = (q, q̇, s, ṡ), the N periods of h [s] under the torques u (N, n)."""
+        N, nx = self.samples, self._nx
+        res = self._call(x, u.T, [h / self.count], self.kernels._p)
+        return _plant_rows(self.kernels, self.count, res[nx * N:].reshape((N, self.count, -1)),
+                           res[:nx * N].reshape((N, nx)), u)
+
+
+class HybridChain:
+    """Simulate's hybrid controller and the plant, chained over N control periods.
+
+    Each period in turn (docs/model.md#the-two-loops-compile-and-simulate): the PI update
+    on the λ error e = λ_des − λ_meas of the driven components (∫e += e h; λ_cmd = λ_des +
+    k_p,f e + k_i,f ∫e), the law (33)/(39) on the *model* (the model's parameters as inputs
+    of the law's function) at the plant's state with the feedback gains, its closed-form
+    torques held over ``count`` RK4 steps of the plant, and the next measurement λ_meas:
+    the plant's wrench at its new state under the same torques, seen through the model's
+    Y = [Y_A Y_R] at the measured s. The carried state is (q, q̇, s, ṡ, ∫e, λ_meas).
+    Torques outside the limits need the QP, which the chain does not solve: the caller
+    keeps the periods before the first such period.
+    """
+
+    def __init__(self, kernels: SampleKernels, count: int, samples: int) -> None:
+        n, e, d = kernels.n, kernels.e, kernels.d
+        m = 6 - kernels.k
+        self.kernels, self.count, self.samples = kernels, count, samples
+        nx = 2 * n + 2 * e
+        self._nx, self._na = nx, nx + 2 * m
+        n_w = kernels.coupled.objective.input_size(n)
+        n_p = kernels._p.size
+        n_c = 4 + m + 2 + n_w + n_p + n_p + kernels._n_p
+        xa, ref, c = (ca.MX.sym("x", nx + 2 * m), ca.MX.sym("ref", 3 * e + m),
+                      ca.MX.sym("const", n_c))
+        state, integral, measured = xa[:nx], xa[nx:nx + m], xa[nx + m:]
+        gains, kp_force, ki_force, driven = c[:2], c[2], c[3], c[4:4 + m]
+        h, h_step = c[4 + m], c[5 + m]
+        at = 6 + m
+        w, p_model, p_plant = (c[at:at + n_w], c[at + n_w:at + n_w + n_p],
+                               c[at + n_w + n_p:at + n_w + 2 * n_p])
+        p_model_env = c[at + n_w + 2 * n_p:]
+        lam_des = ref[3 * e:]
+        error = driven * (lam_des - measured)
+        integral_next = integral + error * h
+        lam_cmd = lam_des + kp_force * error + ki_force * integral_next
+        ctl = kernels._control.fn(ca.vertcat(state, ref[:3 * e], gains, lam_cmd[:d],
+                                             lam_cmd[d:], w, p_model))
+        u = ctl[:n]
+        X, Y = kernels.substeps(count)(state, ca.vertcat(u, h_step, p_plant))
+        end = X[:, -1]
+        measured_next = kernels._measurement(ca.vertcat(end, u, p_plant, p_model_env))
+        one = ca.Function("period", [xa, ref, c], [ca.vertcat(end, integral_next,
+                                                             measured_next),
+                                                  ca.vertcat(u, ca.vec(Y))])
+        chain = one.mapaccum("hybrid", samples)
+        n_ref = 3 * e + m
+        v = ca.MX.sym("v", self._na + n_ref * samples + n_c)
+        Xs, Ys = chain(v[:self._na], ca.reshape(v[self._na:self._na + n_ref * samples], n_ref,
+                                                 samples), v[self._na + n_ref * samples:])
+        self._call = BufferedFunction(ca.Function("hybrid_buffered", [v], [ca.vertcat(
+            ca.vec(Xs), ca.vec(Ys))]))
+
+    def __call__(self, x: Array, references: Array, constants: Array) -> PlantOutput:
+        """From x = (q, q̇, s, ṡ, ∫e, λ_meas) over ``references`` (N rows of s_ref, ṡ_ref,
+        s̈_hold, λ_des) with ``constants`` (kp, kd, k_p,f, k_i,f, driven mask, h, h/count,
+        the objective's inputs, the model's p and r, the plant's p and r, the model's p)."""
+        N, na, n = self.samples, self._na, self.kernels.n
+        res = self._call(x, references.T, constants)
+        Y = res[na * N:].reshape((N, -1))
+        return _plant_rows(self.kernels, self.count, Y[:, n:].reshape((N, self.count, -1)),
+                           res[:na * N].reshape((N, na)), Y[:, :n])
