@@ -10,7 +10,6 @@ law (33)/(39) on the nominal model with Pinocchio's terms, the torque QP), the p
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from hybridtask.commands.compile import compile_samples

@@ -10,13 +10,21 @@ of a block (those samples go through OSQP) and across a padded last block.
 
 from __future__ import annotations
 
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import cli_invoke, cli_output
+from mcap.reader import make_reader
+from mcap.writer import Writer
 from simulate_oracle import simulate_per_sample
 
+from hybridtask.commands.compile import compile_task
 from hybridtask.commands.simulate import SimulationOptions, simulate_task
+from hybridtask.errors import TaskFileError
+from hybridtask.log import read_log
 from hybridtask.run.blocks import BLOCK
 from hybridtask.taskfile import load_task
 
@@ -76,3 +84,70 @@ def test_blocks_equal_the_per_sample_loop(case: str, tmp_path: Path) -> None:
                       ("velocity_residual", "velocity"), ("coupling_residual", "coupling")):
         want = float(np.max(expected[key]))
         assert abs(worst[name] - want) <= tol_force * max(1.0, want), name
+
+
+# ---------------------------------------------------------------------------- --torques
+
+
+@pytest.fixture(scope="module")
+def compiled_short(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("torques") / "compiled.mcap"
+    compile_task(FREE_SHORT, path)
+    return path
+
+
+def _copy(tmp_path: Path, header: str) -> Path:
+    """FREE_SHORT's text after ``header`` (its robot found from tmp_path)."""
+    text = FREE_SHORT.read_text(encoding="utf-8").replace(
+        "urdf: ../../../tasks/robots/", f"urdf: {TASKS}/robots/")
+    path = tmp_path / "task.yaml"
+    path.write_text(header + text, encoding="utf-8")
+    return path
+
+
+def test_torques_of_another_task_are_refused(tmp_path: Path, compiled_short: Path) -> None:
+    other = _copy(tmp_path, "# another task file: the same torques, another text\n")
+    logged = read_log(compiled_short).summary["input_sha256"]
+    ours = hashlib.sha256(other.read_text(encoding="utf-8").encode()).hexdigest()
+    assert logged != ours
+    args = ("simulate", other, "--torques", compiled_short, "-o", tmp_path / "out")
+    refused = cli_invoke(*args)
+    out = cli_output(refused)
+    assert refused.exit_code == 2, out
+    assert logged in out and ours in out and "--allow-other-task" in out
+    assert not (tmp_path / "out").exists()
+    allowed = cli_invoke(*args, "--allow-other-task", "--json")
+    assert allowed.exit_code == 0, cli_output(allowed)
+    assert json.loads(allowed.stdout)["passed"] is True
+
+
+def test_a_perturbed_plant_is_not_another_task(tmp_path: Path, compiled_short: Path) -> None:
+    # --set/--scale perturb the plant, not the task the torques were compiled for
+    result = cli_invoke("simulate", FREE_SHORT, "--torques", compiled_short, "--scale",
+                        "I_c=1.2", "--set", "m_c=1.1", "-o", "/dev/null", "--json")
+    assert result.exit_code in (0, 1), cli_output(result)  # 1: a tracking check fails
+    assert "input_sha256" not in cli_output(result)
+    r = simulate_task(FREE_SHORT, SimulationOptions(torques=compiled_short, scale={"I_c": 1.2}))
+    assert r.parameters["I_c"] == 1.2 * r.nominal_parameters["I_c"]
+
+
+def test_torques_without_a_task_hash_are_refused(tmp_path: Path, compiled_short: Path
+                                                 ) -> None:
+    # a log that records no input_sha256 (not compile's) is refused unless allowed
+    bare = tmp_path / "bare.mcap"
+    with compiled_short.open("rb") as f, bare.open("wb") as out:
+        reader, writer = make_reader(f), Writer(out)
+        writer.start()
+        channels: dict[int, int] = {}
+        for schema, channel, message in reader.iter_messages(topics=["/joint_states"]):
+            if channel.id not in channels:
+                sid = writer.register_schema(schema.name, schema.encoding, schema.data)
+                channels[channel.id] = writer.register_channel(
+                    channel.topic, channel.message_encoding, sid)
+            writer.add_message(channels[channel.id], log_time=message.log_time,
+                               data=message.data, publish_time=message.publish_time)
+        writer.finish()
+    with pytest.raises(TaskFileError, match="record no input_sha256"):
+        simulate_task(FREE_SHORT, SimulationOptions(torques=bare))
+    r = simulate_task(FREE_SHORT, SimulationOptions(torques=bare, allow_other_task=True))
+    assert r.passed
