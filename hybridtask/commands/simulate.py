@@ -17,12 +17,14 @@ import dataclasses
 import functools
 import math
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from google.protobuf import message_factory
+from mcap.records import Channel, Schema
 from numpy.typing import NDArray
 
 from hybridtask.commands.compile import (
@@ -35,6 +37,7 @@ from hybridtask.commands.compile import (
 )
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import read_topic
+from hybridtask.log.decode import decoder, message_type
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
 from hybridtask.run.blocks import BLOCK, compile_blocks
@@ -58,6 +61,7 @@ from hybridtask.run.simulation import (
     hybrid_blocks,
 )
 from hybridtask.run.state import State
+from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
@@ -180,15 +184,36 @@ class _TorqueFeed:
         return rows[:N]
 
 
-def _torque_source(nominal: ContactSystem, options: SimulationOptions, profiles: TaskProfiles
-                   ) -> TorqueRows:
-    """The feedforward torques: from the compiled MCAP, else compiled on the fly."""
+def _torque_source(nominal: ContactSystem, options: SimulationOptions, profiles: TaskProfiles,
+                   kernels: SampleKernels | None) -> TorqueRows:
+    """The feedforward torques: from the compiled MCAP, else compiled on the fly (by the
+    nominal system's ``kernels``, without compile's checks)."""
     if options.torques is not None:
         u, summary = _compiled_log(options.torques, nominal, profiles)
         if not options.allow_other_task:
             _require_same_task(options.torques, summary, nominal.task)
         return _TorqueFeed(iter([u]))
-    return _TorqueFeed(block.u for block in compile_blocks(nominal, profiles))
+    return _TorqueFeed(block.u for block in compile_blocks(nominal, profiles, kernels=kernels,
+                                                           checks=False))
+
+
+def _kernels(nominal: ContactSystem, plant: ContactSystem, profiles: TaskProfiles,
+             options: SimulationOptions) -> tuple[SampleKernels, SampleKernels | None]:
+    """The plant's compiled functions, and the nominal system's for compiling its torques
+    on the fly (None: not needed). One build serves both where it can: the numbers of a task
+    are the functions' inputs."""
+    mask, objective = profiles.motion_mask, nominal.task.task.redundancy.objective
+    if options.controller == "hybrid":
+        return SampleKernels(plant, mask, objective, drift_control=options.drift_control,
+                             with_measurement=True), None
+    if options.torques is not None:
+        return SampleKernels(plant, mask, "min_torque", with_control=False,
+                             drift_control=options.drift_control), None
+    law = SampleKernels(nominal, mask, objective)
+    if options.drift_control:
+        return law.with_system(plant), law
+    return SampleKernels(plant, mask, "min_torque", with_control=False,
+                         drift_control=False), law
 
 
 def _require_same_task(path: Path, summary: Mapping[str, object], task: Task) -> None:
@@ -218,7 +243,7 @@ def _compiled_log(path: Path, system: ContactSystem, profiles: TaskProfiles
     number as effort [N·m, N], at log times strictly increasing and spaced at the task's rate.
     """
     names = list(system.robot.joint_names)
-    log, messages = read_topic(path, "/joint_states")
+    log, messages = read_topic(path, "/joint_states", _joint_efforts)
     if not messages:
         raise TaskFileError(None, f"{path}: no /joint_states messages; expected the torques "
                             "`hybridtask compile` writes")
@@ -238,6 +263,28 @@ def _compiled_log(path: Path, system: ContactSystem, profiles: TaskProfiles
                                 f"task runs at {profiles.rate:g} Hz: compile at the task's rate "
                                 "(hybridtask compile without --rate)")
     return np.asarray(rows, dtype=float), log.summary
+
+
+def _joint_efforts(channel: Channel, schema: Schema | None) -> Callable[[bytes], Any]:
+    """The decoder of ``/joint_states`` messages for :func:`_efforts`: of a protobuf
+    ``JointStates`` (joints with a name and an effort), the joints' names and efforts only
+    (~4 µs a message, not ~30 µs for every field); of any other, every field."""
+    if (channel.message_encoding == "protobuf" and schema is not None
+            and schema.encoding == "protobuf"):
+        descriptor = message_type(schema)
+        joints = descriptor.fields_by_name.get("joints")
+        fields = {} if joints is None or joints.message_type is None else (
+            joints.message_type.fields_by_name)
+        if (joints is not None and joints.is_repeated and "name" in fields
+                and "effort" in fields):
+            parse = message_factory.GetMessageClass(descriptor).FromString
+
+            def decode(data: bytes) -> dict[str, list[dict[str, Any]]]:
+                return {"joints": [{"name": j.name, "effort": j.effort}
+                                   for j in parse(data).joints]}
+
+            return decode
+    return decoder(channel, schema)
 
 
 def _efforts(msg: object, names: list[str], where: str) -> list[float]:
@@ -352,11 +399,11 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     require_work(profiles, options.substeps, options.max_steps,
                  nominal_task.task.timing_location if options.duration is None else None)
     hybrid = options.controller == "hybrid"
-    plant = Plant(build_system(plant_task), profiles, substeps=options.substeps,
-                  drift_control=options.drift_control,
-                  changed=sorted({*options.set, *options.scale}),
-                  law_objective=nominal_task.task.redundancy.objective if hybrid else None)
-    torques = None if hybrid else _torque_source(nominal, options, profiles)
+    plant_system = build_system(plant_task)
+    kernels, law = _kernels(nominal, plant_system, profiles, options)
+    plant = Plant(plant_system, kernels, profiles, substeps=options.substeps,
+                  changed=sorted({*options.set, *options.scale}))
+    torques = None if hybrid else _torque_source(nominal, options, profiles, law)
     tracker = CheckTracker(check_tolerances(nominal_task.checks.tolerances,
                                             nominal_task.checks.tolerance_locations,
                                             [c.name for c in nominal_task.checks.constraints]))

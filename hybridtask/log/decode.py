@@ -11,12 +11,12 @@ from google.protobuf.descriptor import Descriptor, FieldDescriptor
 from google.protobuf.message import Message as ProtoMessage
 from mcap.records import Channel, Schema
 
-__all__ = ["decoder", "message_fields"]
+__all__ = ["decoder", "message_fields", "message_type"]
 
 _TIMESTAMP = "google.protobuf.Timestamp"
 
 
-def _message_type(schema: Schema) -> Descriptor:
+def message_type(schema: Schema) -> Descriptor:
     """The message type a protobuf schema record names, from its ``FileDescriptorSet``."""
     fds = descriptor_pb2.FileDescriptorSet.FromString(schema.data)
     pool = descriptor_pool.DescriptorPool()
@@ -63,7 +63,7 @@ def decoder(channel: Channel, schema: Schema | None) -> Callable[[bytes], Any]:
         return json.loads
     if channel.message_encoding == "protobuf" and schema is not None and (
             schema.encoding == "protobuf"):
-        descriptor = _message_type(schema)
+        descriptor = message_type(schema)
         parse = message_factory.GetMessageClass(descriptor).FromString
         convert = _converter(descriptor, {})
 
@@ -95,5 +95,5 @@ def message_fields(schema: Schema) -> list[str]:
             elif fd.message_type.full_name not in seen:
                 walk(fd.message_type, path, (*seen, fd.message_type.full_name))
 
-    walk(_message_type(schema), "", (schema.name,))
+    walk(message_type(schema), "", (schema.name,))
     return out

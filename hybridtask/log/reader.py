@@ -7,6 +7,7 @@ there: a small file cannot make the reader allocate more than these.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import io
@@ -225,37 +226,63 @@ _RECORD = struct.Struct("<BQ")
 _MESSAGE = struct.Struct("<HIQQ")
 
 
-def _chunk_records(chunk: Chunk, index: int) -> Iterator[McapRecord]:
-    """The records of a decompressed chunk, its CRC checked (mcap's ``breakup_chunk``, with
-    messages split by ``struct`` rather than by a stream: ~1 µs a message)."""
+@dataclass(frozen=True)
+class _Messages:
+    """The message records of a chunk, in order: channel ids, log times, and each one's
+    data as ``data[start:end]``."""
+
+    channel_ids: list[int]
+    log_times: list[int]
+    bounds: list[tuple[int, int]]
+    data: bytes
+
+    def of(self, channels: Mapping[int, object]) -> Iterator[tuple[int, int, bytes]]:
+        """(channel id, log time, data) of the messages on ``channels``."""
+        for cid, log_time, (a, b) in zip(self.channel_ids, self.log_times, self.bounds,
+                                         strict=True):
+            if cid in channels:
+                yield cid, log_time, self.data[a:b]
+
+
+def _chunk_records(chunk: Chunk, index: int) -> Iterator[McapRecord | _Messages]:
+    """The records of a decompressed chunk, its CRC checked (mcap's ``breakup_chunk``):
+    its channels and schemas as records, its messages as one :class:`_Messages` after them
+    (split by ``struct``, ~0.5 µs a message: hybridtask's chunks hold schemas and channels
+    before the messages on them, so the order between kinds does not matter)."""
     data = chunk.data
     if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         raise CRCValidationError(expected=chunk.uncompressed_crc, actual=zlib.crc32(data),
                                  record=chunk)
     at, size = 0, len(data)
+    messages = _Messages([], [], [], data)
+    unpack_record, unpack_message, header = _RECORD.unpack_from, _MESSAGE.unpack_from, \
+        _MESSAGE.size
     while at < size:
         if at + 9 > size:
             raise ValueError(f"chunk {index} ends inside a record's header")
-        opcode, length = _RECORD.unpack_from(data, at)
+        opcode, length = unpack_record(data, at)
         at += 9
         end = at + length
         if end > size:
             raise ValueError(f"chunk {index}: a record of {length:,} bytes runs past its end")
         if opcode == Opcode.MESSAGE:
-            if length < _MESSAGE.size:
+            if length < header:
                 raise ValueError(f"chunk {index}: a message record of {length} bytes")
-            channel_id, sequence, log_time, publish_time = _MESSAGE.unpack_from(data, at)
-            yield Message(channel_id=channel_id, log_time=log_time,
-                          data=data[at + _MESSAGE.size:end], publish_time=publish_time,
-                          sequence=sequence)
+            channel_id, _, log_time, _ = unpack_message(data, at)
+            messages.channel_ids.append(channel_id)
+            messages.log_times.append(log_time)
+            messages.bounds.append((at + header, end))
         elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
             stream = ReadDataStream(io.BytesIO(data[at:end]))
             yield Channel.read(stream) if opcode == Opcode.CHANNEL else Schema.read(stream)
         at = end
+    if messages.channel_ids:
+        yield messages
 
 
-def _records(buf: mmap.mmap) -> Iterator[McapRecord]:
-    """Every record of the log in file order, each chunk's records in place of the chunk.
+def _records(buf: mmap.mmap) -> Iterator[McapRecord | _Messages]:
+    """Every record of the log in file order, each chunk's records in place of the chunk
+    (its messages as one :class:`_Messages`).
 
     The stream reader checks the chunk CRCs and the data section's CRC (which covers the
     header, attachments and metadata); no record above MAX_RECORD_BYTES is read.
@@ -281,6 +308,9 @@ def _iter_messages(path: Path, topic: str) -> Iterator[tuple[int, dict[str, Any]
                     schemas[record.id] = record
                 elif isinstance(record, Channel) and record.topic == topic:
                     decoders[record.id] = decoder(record, schemas.get(record.schema_id))
+                elif isinstance(record, _Messages):
+                    for cid, log_time, data in record.of(decoders):
+                        yield log_time, decoders[cid](data)
                 elif isinstance(record, Message) and record.channel_id in decoders:
                     yield record.log_time, decoders[record.channel_id](record.data)
                 elif isinstance(record, DataEnd):
@@ -302,9 +332,13 @@ def _check_summary_crc(buf: mmap.mmap, footer: Footer) -> None:
         raise CRCValidationError(expected=footer.summary_crc, actual=actual, record=footer)
 
 
-def _scan(path: Path, buf: mmap.mmap, topic: str | None = None
+Decoder = Callable[[Channel, Schema | None], Callable[[bytes], Any]]
+
+
+def _scan(path: Path, buf: mmap.mmap, topic: str | None = None, decode: Decoder = decoder
           ) -> tuple[LogContents, list[tuple[int, Any]]]:
-    """The log's contents and the messages of ``topic`` (log time [ns], decoded)."""
+    """The log's contents and the messages of ``topic`` (log time [ns], decoded by the
+    function ``decode`` gives for their channel)."""
     library = ""
     decoders: dict[int, Callable[[bytes], Any]] = {}
     kept: list[tuple[int, int, bytes]] = []
@@ -319,7 +353,14 @@ def _scan(path: Path, buf: mmap.mmap, topic: str | None = None
     start = end = None
     data_end = False
     for record in _records(buf):  # the summary's CRC is checked below
-        if isinstance(record, Message):
+        if isinstance(record, _Messages):
+            for cid, n in collections.Counter(record.channel_ids).items():
+                counts[cid] = counts.get(cid, 0) + n
+            low, high = min(record.log_times), max(record.log_times)
+            start = low if start is None else min(start, low)
+            end = high if end is None else max(end, high)
+            kept.extend(record.of(decoders))
+        elif isinstance(record, Message):
             counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
             start = record.log_time if start is None else min(start, record.log_time)
             end = record.log_time if end is None else max(end, record.log_time)
@@ -332,7 +373,7 @@ def _scan(path: Path, buf: mmap.mmap, topic: str | None = None
         elif isinstance(record, Channel):
             channels[record.id] = record
             if record.topic == topic:
-                decoders[record.id] = decoder(record, schemas.get(record.schema_id))
+                decoders[record.id] = decode(record, schemas.get(record.schema_id))
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
         elif isinstance(record, Attachment):
@@ -385,11 +426,12 @@ def read_log(path: str | os.PathLike[str]) -> LogContents:
     return read_topic(path, None)[0]
 
 
-def read_topic(path: str | os.PathLike[str], topic: str | None
+def read_topic(path: str | os.PathLike[str], topic: str | None, decode: Decoder = decoder
                ) -> tuple[LogContents, list[tuple[int, Any]]]:
     """:func:`read_log`, and in the same pass every message on ``topic`` as
     :meth:`LogContents.messages` gives them: ``(log_time ns, message as a dict)`` in file
-    order (none if the log has no such topic).
+    order (none if the log has no such topic); ``decode(channel, schema)`` gives the
+    function decoding a message of a channel (default: every field, as a dict).
 
     Raises:
         TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
@@ -397,7 +439,7 @@ def read_topic(path: str | os.PathLike[str], topic: str | None
     p = Path(path)
     try:
         with _mapped(p) as buf:
-            return _scan(p, buf, topic)
+            return _scan(p, buf, topic, decode)
     except HybridTaskError:
         raise
     except Exception as e:

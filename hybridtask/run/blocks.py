@@ -136,10 +136,11 @@ def solve_torques(qp: TorqueQP, ctl: ControlKernelOutput) -> TorqueSolution:
 class _Run:
     """The state carried from sample to sample, and the per-sample path (QP)."""
 
-    def __init__(self, system: ContactSystem, profiles: TaskProfiles, objective: str) -> None:
+    def __init__(self, system: ContactSystem, profiles: TaskProfiles, objective: str,
+                 kernels: SampleKernels | None = None) -> None:
         task, robot, env = system.task, system.robot, system.environment
         init = system.require_initial_state()
-        self.kernels = SampleKernels(system, profiles.motion_mask, objective)
+        self.kernels = kernels or SampleKernels(system, profiles.motion_mask, objective)
         self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
         self.objective_inputs = self.kernels.coupled.objective.inputs(task.task.redundancy,
                                                                       init.q)
@@ -216,15 +217,18 @@ def _stacked(parts: list[ChainOutput]) -> tuple[dict[str, Array], ...]:
 
 
 def compile_blocks(system: ContactSystem, profiles: TaskProfiles, *,
-                   objective: str | None = None) -> Iterator[CompiledBlock]:
+                   objective: str | None = None, kernels: SampleKernels | None = None,
+                   checks: bool = True) -> Iterator[CompiledBlock]:
     """The compiled trajectory, a block of samples at a time (memory stays flat).
 
+    ``kernels``: the system's :class:`SampleKernels` with the law (built here if None);
+    ``checks``: compute the per-sample checks (else the blocks' ``checks`` are empty).
     Raises :class:`CompileStoppedError` where the model is singular, after the block of the
     samples before it.
     """
     task, env = system.task, system.environment
-    run = _Run(system, profiles, objective or task.task.redundancy.objective)
-    context = check_context(system, profiles)
+    run = _Run(system, profiles, objective or task.task.redundancy.objective, kernels)
+    context = check_context(system, profiles) if checks else None
     done, total = 0, profiles.samples
     for ref in reference_blocks(profiles, env, forces=False, block=BLOCK):
         inputs, lam = _law_inputs(ref, profiles.motion_mask)
@@ -255,8 +259,8 @@ def compile_blocks(system: ContactSystem, profiles: TaskProfiles, *,
 
 def _block(ref: ReferenceBlock, lam: Array, parts: list[ChainOutput],
            solutions: dict[int, TorqueSolution], rows: int, last: bool,
-           context: CheckContext) -> CompiledBlock:
-    """The first ``rows`` rows of a block, its checks computed."""
+           context: CheckContext | None) -> CompiledBlock:
+    """The first ``rows`` rows of a block, its checks computed (unless no context)."""
     start, control, step = _stacked(parts) if len(parts) > 1 else (
         parts[0].start, parts[0].control, parts[0].step)
     if rows < len(ref.t):
@@ -268,7 +272,8 @@ def _block(ref: ReferenceBlock, lam: Array, parts: list[ChainOutput],
             u[i] = solution.u
     block = CompiledBlock(ref, lam, start, control, step, u,
                           {i: s for i, s in solutions.items() if i < rows}, last, {})
-    for check in SAMPLE_CHECKS:
-        if check.names(context):
-            block.checks.update(check.compute(block, context))
+    if context is not None:
+        for check in SAMPLE_CHECKS:
+            if check.names(context):
+                block.checks.update(check.compute(block, context))
     return block

@@ -37,16 +37,12 @@ TorqueRows = Callable[[int], Array]
 
 
 class Plant:
-    """The simulated system: its initial state and its compiled steps.
+    """The simulated system: its initial state and its compiled steps (``kernels``, of this
+    system: with the law and the force measurement for :func:`hybrid_blocks`)."""
 
-    ``law_objective``: also the hybrid law's and the force measurement's functions (for
-    :func:`hybrid_blocks`), the law with this redundancy objective.
-    """
-
-    def __init__(self, system: ContactSystem, profiles: TaskProfiles, *, substeps: int,
-                 drift_control: bool, changed: Iterable[str] = (),
-                 law_objective: str | None = None) -> None:
-        self.system, self.substeps = system, substeps
+    def __init__(self, system: ContactSystem, kernels: SampleKernels, profiles: TaskProfiles,
+                 *, substeps: int, changed: Iterable[str] = ()) -> None:
+        self.system, self.kernels, self.substeps = system, kernels, substeps
         robot, env = system.robot, system.environment
         # The plant starts where the task starts: IK to Γ(s₀) (the same q₀ unless Γ's own
         # parameters were perturbed).
@@ -61,10 +57,6 @@ class Plant:
         self.velocity0 = system.velocity_residual(robot.terms(init.q, init.qdot),
                                                   env.terms(init.s, init.sdot), init.qdot,
                                                   init.sdot)
-        hybrid = law_objective is not None
-        self.kernels = SampleKernels(system, profiles.motion_mask, law_objective or "min_torque",
-                                     with_control=hybrid, drift_control=drift_control,
-                                     with_measurement=hybrid)
         self.coupled = CoupledKernels(env, robot.n, profiles.motion_mask, "min_torque")
         self.nx = 2 * robot.n + 2 * env.e
 

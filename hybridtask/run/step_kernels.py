@@ -17,6 +17,7 @@ the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` + the
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Callable, Sequence
 from typing import NamedTuple, TypeVar
@@ -159,6 +160,17 @@ class SampleKernels:
                             for o in self.coupled._control.shapes]
         return ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, w, p, r)],
                            [ca.densify(ca.vertcat(*outs))], {"cse": True})
+
+    def with_system(self, system: ContactSystem) -> SampleKernels:
+        """The same functions for another system of the same structure (another task's
+        numbers: its environment's parameters, its robot's placement, damping and
+        armature are inputs, never constants in the code)."""
+        other = copy.copy(self)
+        other._p = np.concatenate((system.environment.p_values, system.robot.placement))
+        if other._p.shape != self._p.shape:
+            raise ValueError("the system's parameters do not fit these kernels")
+        other._chains, other._repeats = {}, {}
+        return other
 
     def _build_measurement(self, forward_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
                            Y: ca.Function, p: ca.SX, r: ca.SX) -> ca.Function:
