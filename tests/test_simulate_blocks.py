@@ -10,10 +10,12 @@ of a block (those samples go through OSQP) and across a padded last block.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 from helpers import cli_invoke, cli_output
@@ -22,10 +24,14 @@ from mcap.writer import Writer
 from simulate_oracle import simulate_per_sample
 
 from hybridtask.commands.compile import compile_task
-from hybridtask.commands.simulate import SimulationOptions, simulate_task
+from hybridtask.commands.simulate import SimulationOptions, perturbed_task, simulate_task
 from hybridtask.errors import TaskFileError
 from hybridtask.log import read_log
+from hybridtask.model.system import build_system
 from hybridtask.run.blocks import BLOCK
+from hybridtask.run.reference import task_profiles
+from hybridtask.run.state import State
+from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -151,3 +157,46 @@ def test_torques_without_a_task_hash_are_refused(tmp_path: Path, compiled_short:
         simulate_task(FREE_SHORT, SimulationOptions(torques=bare))
     r = simulate_task(FREE_SHORT, SimulationOptions(torques=bare, allow_other_task=True))
     assert r.passed
+
+
+# ------------------------------------------------------------ the numbers are inputs
+
+
+def test_one_build_serves_a_perturbed_plant() -> None:
+    # the on-the-fly compile's functions, given the plant's numbers, are the plant's
+    task = load_task(FREE_SHORT)
+    plant_task = perturbed_task(task, {"D_c": 0.3}, {"I_c": 1.2, "m_c": 0.9})
+    plant_task = dataclasses.replace(plant_task, robot=dataclasses.replace(
+        plant_task.robot, damping=tuple(0.2 + 0.1 * i for i in range(6))))
+    nominal, plant = build_system(task), build_system(plant_task)
+    mask = task_profiles(task, nominal.environment).motion_mask
+    shared = SampleKernels(nominal, mask, "min_torque").with_system(plant)
+    own = SampleKernels(plant, mask, "min_torque", with_control=False)
+    init = plant.require_initial_state()
+    x = State(init.q, init.qdot, init.s, init.sdot)
+    u = np.linspace(-5.0, 5.0, 6)
+
+    def flat(kernels: SampleKernels) -> np.ndarray:
+        """Every output of 3 steps from x under u."""
+        out = kernels.steps(x, u, 1e-3, 3)
+        return np.concatenate([np.ravel(v) for part in out
+                               for v in (part if isinstance(part, tuple) else (part,))])
+
+    assert not np.array_equal(flat(shared), flat(SampleKernels(nominal, mask, "min_torque")))
+    np.testing.assert_array_equal(flat(shared), flat(own))  # the plant's numbers, exactly
+
+
+def test_the_measurement_is_the_same_code_for_other_numbers() -> None:
+    task = load_task(TASKS / "drawer_friction.yaml")
+    other = dataclasses.replace(task, parameters={k: 1.1 * v for k, v in
+                                                  task.parameters.items()})
+    sources = []
+    for t in (task, other):
+        system = build_system(t)
+        mask = task_profiles(t, system.environment).motion_mask
+        kernels = SampleKernels(system, mask, "min_torque", compile_c=False,
+                                with_measurement=True)
+        generator = ca.CodeGenerator("m.c", {"with_header": False})
+        generator.add(kernels._measurement)
+        sources.append(str(generator.dump()))
+    assert sources[0] == sources[1]
