@@ -6,7 +6,8 @@ V-A) it measures, in one run:
 - hybridtask: RK4 steps per second of ``simulate_task`` (feedforward, no MCAP log written):
   samples × substeps / elapsed, (a) end to end with the torques compiled on the fly (the
   CLI's default), (b) end to end with the torques read from a compiled MCAP, (c) in the
-  steady state of (b) (between the first and the last progress callback: no set-up);
+  steady state of (b) (between the first and the last progress callback, one a block of
+  64 samples: no set-up);
 - Pinocchio: the same system as ONE Pinocchio model — the URDF robot with the crank joint
   (about x through A, the crank body as in tests/oracle.py) and the knob joint (about x at
   the crank pin) appended — with a 6-D weld (``pin.RigidConstraintModel(CONTACT_6D, …)``)
