@@ -345,8 +345,9 @@ class _Series:
                            ("energy_residual", residual)):
             self.rows[key].append(value)
         for check in SIMULATION_CHECKS:
-            self.tracker.update_many(check.name, block.checks[check.name], block.t,
-                                     functools.partial(check.detail, block, self.context))
+            for name in check.names(self.context):
+                self.tracker.update_many(name, block.checks[name], block.t,
+                                         functools.partial(check.detail, block, self.context))
         i = len(block) - 1
         self.last = State(x["q"][i], x["qdot"][i], x["s"][i], x["sdot"][i])
 
@@ -357,9 +358,11 @@ class _Series:
 class _Log:
     """The simulation's MCAP log, a block at a time: an observer of the run's blocks."""
 
-    def __init__(self, output: Output, plant: ContactSystem, nominal: ContactSystem) -> None:
+    def __init__(self, output: Output, plant: ContactSystem, nominal: ContactSystem,
+                 context: CheckContext) -> None:
         self.system = plant
-        self.names = tuple(c.name for c in SIMULATION_CHECKS if c.logged)
+        self.names = tuple(name for c in SIMULATION_CHECKS if c.logged
+                           for name in c.names(context))
         self.writer = open_log(output, plant, self.names, desired_names(nominal))
 
     def add(self, block: PlantBlock) -> None:
@@ -423,7 +426,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     try:
         observers: list[Observer[PlantBlock]] = [series]
         if target is not None:
-            writer = _Log(target, plant.system, nominal)
+            writer = _Log(target, plant.system, nominal, context)
             observers.append(writer)
         run_blocks(blocks, observers, profiles.samples, progress)
         if writer is not None:

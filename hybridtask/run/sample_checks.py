@@ -269,8 +269,12 @@ class SimulationCheck:
     def definition(self) -> CheckDefinition:
         return CATALOGUE[self.name]
 
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        """Its value at each sample of the block."""
+    def names(self, context: CheckContext) -> tuple[str, ...]:
+        """The names this check reports for the task."""
+        return (self.name,)
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        """Its value at each sample of the block, by name."""
         raise NotImplementedError
 
     def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
@@ -283,45 +287,45 @@ class PlantCouplingResidual(SimulationCheck):
 
     name = "coupling_residual"
 
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        return block.coupling
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: block.coupling}
 
 
 class PlantVelocityResidual(SimulationCheck):
     name = "velocity_residual"
     logged = False
 
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        return block.velocity_residual
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: block.velocity_residual}
 
 
 class PlantTorqueLimitRatio(SimulationCheck):
     name = "torque_limit_ratio"
 
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        return torque_limit_ratios(block.u, context)
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: torque_limit_ratios(block.u, context)}
 
     def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
         return _torque_detail(block.u[i], context)
 
 
-class SimSTracking(SimulationCheck):
+class SimTracking(SimulationCheck):
+    """max |s − s_des| [m or rad] of the motion-driven s, max |λ − λ_des| [N or N·m] of the
+    force-driven λ_A and every λ_R (:func:`s_tracking_errors`, :func:`lambda_tracking_errors`)."""
+
     name = "sim_s_tracking"
 
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        return s_tracking_errors(block.start["s"], block.reference.s, context)
+    def names(self, context: CheckContext) -> tuple[str, ...]:
+        return ("sim_s_tracking", "sim_lambda_tracking")
 
-
-class SimLambdaTracking(SimulationCheck):
-    name = "sim_lambda_tracking"
-
-    def compute(self, block: PlantBlock, context: CheckContext) -> Array:
-        return lambda_tracking_errors(block.step["lambda"], block.reference.lambda_A_profile,
-                                      block.reference.lambda_R, context)
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        ref = block.reference
+        return {"sim_s_tracking": s_tracking_errors(block.start["s"], ref.s, context),
+                "sim_lambda_tracking": lambda_tracking_errors(
+                    block.step["lambda"], ref.lambda_A_profile, ref.lambda_R, context)}
 
 
 #: Every per-sample check of simulate, in the order they are tracked (and logged).
 SIMULATION_CHECKS: tuple[SimulationCheck, ...] = (
-    PlantCouplingResidual(), PlantVelocityResidual(), PlantTorqueLimitRatio(), SimSTracking(),
-    SimLambdaTracking(),
+    PlantCouplingResidual(), PlantVelocityResidual(), PlantTorqueLimitRatio(), SimTracking(),
 )

@@ -117,7 +117,7 @@ class _Blocks:
                            np.concatenate(([self.velocity], out.velocity_residual[:N - 1])),
                            last, {})
         for check in SIMULATION_CHECKS:
-            block.checks[check.name] = check.compute(block, self.context)
+            block.checks.update(check.compute(block, self.context))
         self.x = _state(out.ends[N - 1], n, e)
         self.coupling, self.velocity = float(out.drift[-1]), float(out.velocity_residual[-1])
         return block
