@@ -1,10 +1,11 @@
 """The checks computed at every sample, one object each (docs/model.md#checks).
 
-A :class:`SampleCheck` has a definition in the catalogue (:data:`CATALOGUE`: name, bound,
-tolerance, unit, description), the names it reports (some checks report one value per
-constraint, some apply only to some tasks), and ``compute``: its values over a block of
-samples, as arrays. Adding a per-sample check is one class here and one line in
-:data:`SAMPLE_CHECKS` (and its catalogue entry).
+A :class:`SampleCheck` (compile's) or a :class:`SimulationCheck` (simulate's) has a
+definition in the catalogue (:data:`CATALOGUE`: name, bound, tolerance, unit, description),
+the names it reports (some checks report one value per constraint, some apply only to some
+tasks), and ``compute``: its values over a block of samples, as arrays. Adding a per-sample
+check is one class here and one line in :data:`SAMPLE_CHECKS` or :data:`SIMULATION_CHECKS`
+(and its catalogue entry). Both commands' tracking checks, by unit, are :class:`Tracking`'s.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ from hybridtask.taskfile.units import COORDINATE_UNITS, FORCE_UNITS, coordinate_
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
     from hybridtask.run.blocks import CompiledBlock
+    from hybridtask.run.loop import PlantBlock
     from hybridtask.run.reference import TaskProfiles
 
-__all__ = ["SAMPLE_CHECKS", "CheckContext", "SampleCheck", "Tracking", "check_context",
-           "sample_check_names", "tracking"]
+__all__ = ["SAMPLE_CHECKS", "SIMULATION_CHECKS", "CheckContext", "SampleCheck",
+           "SimulationCheck", "Tracking", "check_context", "sample_check_names",
+           "torque_limit_ratios", "tracking"]
 
 Array = NDArray[np.float64]
 
@@ -104,6 +107,24 @@ def check_context(system: ContactSystem, profiles: TaskProfiles) -> CheckContext
                         6 - env.e, tracking(system, mask))
 
 
+def _lambda_error(lam: Array, lambda_A: Array, lambda_R: Array) -> Array:
+    """λ − λ_des (N, d + 6 − e) [N, N·m]; ``lambda_A`` (N, d) counts only where force-driven
+    (:class:`Tracking` reads the driven columns; NaN elsewhere is read as 0)."""
+    d = lambda_A.shape[1]
+    return np.hstack((lam[:, :d] - np.nan_to_num(lambda_A), lam[:, d:] - lambda_R))
+
+
+def torque_limit_ratios(u: Array, context: CheckContext) -> Array:
+    """max |u_i| / effort limit_i per row (N,)."""
+    return np.max(np.abs(u) / context.robot.effort_limit, axis=1)
+
+
+def _torque_detail(u: Array, context: CheckContext) -> str:
+    robot = context.robot
+    j = int(np.argmax(np.abs(u) / robot.effort_limit))
+    return f"joint {robot.joint_names[j]} ({u[j]:.4g} N·m)"
+
+
 class SampleCheck:
     """One check evaluated at every sample."""
 
@@ -178,12 +199,10 @@ class TorqueLimitRatio(SampleCheck):
     path = True
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        return {self.name: np.max(np.abs(block.u) / context.robot.effort_limit, axis=1)}
+        return {self.name: torque_limit_ratios(block.u, context)}
 
     def detail(self, block: CompiledBlock, context: CheckContext, i: int) -> str:
-        robot, u = context.robot, block.u[i]
-        j = int(np.argmax(np.abs(u) / robot.effort_limit))
-        return f"joint {robot.joint_names[j]} ({u[j]:.4g} N·m)"
+        return _torque_detail(block.u[i], context)
 
 
 class VelocityLimitRatio(SampleCheck):
@@ -227,11 +246,8 @@ class TrackingErrors(SampleCheck):
         return context.tracking.names()
 
     def compute(self, block: CompiledBlock, context: CheckContext) -> dict[str, Array]:
-        d = len(context.force_driven)
-        lam = block.step["lambda"]
-        lam_error = np.hstack((lam[:, :d] - block.lambda_profile,
-                               lam[:, d:] - block.reference.lambda_R))
-        return context.tracking.errors(block.start["s"] - block.reference.s, lam_error)
+        return context.tracking.errors(block.start["s"] - block.reference.s, _lambda_error(
+            block.step["lambda"], block.lambda_profile, block.reference.lambda_R))
 
 
 class ModeMismatch(SampleCheck):
@@ -291,3 +307,74 @@ SAMPLE_CHECKS: tuple[SampleCheck, ...] = (
 def sample_check_names(context: CheckContext) -> tuple[str, ...]:
     """The names of the per-sample checks of a task, in their logged order."""
     return tuple(name for check in SAMPLE_CHECKS for name in check.names(context))
+
+
+class SimulationCheck:
+    """One check of simulate evaluated at every control sample of the plant."""
+
+    name: str
+    logged = True  # on /checks of the simulation's log
+
+    @property
+    def definition(self) -> CheckDefinition:
+        return CATALOGUE[self.name]
+
+    def names(self, context: CheckContext) -> tuple[str, ...]:
+        """The names this check reports for the task."""
+        return (self.name,)
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        """Its value at each sample of the block, by name."""
+        raise NotImplementedError
+
+    def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
+        """A short explanation of its value at sample i of the block."""
+        return ""
+
+
+class PlantCouplingResidual(SimulationCheck):
+    """The coupling error each step left before its restoration (drift control)."""
+
+    name = "coupling_residual"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: block.coupling}
+
+
+class PlantVelocityResidual(SimulationCheck):
+    name = "velocity_residual"
+    logged = False
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: block.velocity_residual}
+
+
+class PlantTorqueLimitRatio(SimulationCheck):
+    name = "torque_limit_ratio"
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        return {self.name: torque_limit_ratios(block.u, context)}
+
+    def detail(self, block: PlantBlock, context: CheckContext, i: int) -> str:
+        return _torque_detail(block.u[i], context)
+
+
+class SimTracking(SimulationCheck):
+    """max |s − s_des| [rad, m] of the motion-driven s and max |λ − λ_des| [N, N·m] of the
+    force-driven λ_A and every λ_R, by unit (:class:`Tracking`, names ``sim_…``)."""
+
+    name = "sim_s_tracking_rad"
+
+    def names(self, context: CheckContext) -> tuple[str, ...]:
+        return context.tracking.names("sim_")
+
+    def compute(self, block: PlantBlock, context: CheckContext) -> dict[str, Array]:
+        ref = block.reference
+        return context.tracking.errors(block.start["s"] - ref.s, _lambda_error(
+            block.step["lambda"], ref.lambda_A_profile, ref.lambda_R), "sim_")
+
+
+#: Every per-sample check of simulate, in the order they are tracked (and logged).
+SIMULATION_CHECKS: tuple[SimulationCheck, ...] = (
+    PlantCouplingResidual(), PlantVelocityResidual(), PlantTorqueLimitRatio(), SimTracking(),
+)
