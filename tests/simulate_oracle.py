@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from hybridtask.commands.compile import compile_samples
-from hybridtask.commands.simulate import SimulationOptions, perturbed_task
+from hybridtask.commands.simulate import SimulationOptions, perturbed_task, resolved_options
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import build_system
@@ -25,7 +25,10 @@ from hybridtask.taskfile.spec import Task
 
 
 def simulate_per_sample(task: Task, options: SimulationOptions) -> dict[str, np.ndarray]:
-    """The time series of a simulation, one control sample at a time."""
+    """The time series of a simulation, one control sample at a time (the tracking errors
+    over every tracked coordinate and driven λ, of whichever unit)."""
+    options = resolved_options(options, task)
+    assert options.substeps is not None
     plant_task = perturbed_task(task, options.set, options.scale)
     nominal, plant = build_system(task), build_system(plant_task)
     profiles = retimed(task_profiles(task, nominal.environment), duration=options.duration)

@@ -85,6 +85,9 @@ def test_blocks_equal_the_per_sample_loop(case: str, tmp_path: Path) -> None:
     np.testing.assert_allclose(r.energy_residual, expected["energy_residual"], rtol=0,
                                atol=1e-12 * max(1.0, float(np.max(np.abs(r.energy)))))
     worst = {c.name: c.value for c in r.checks}
+    for prefix in ("sim_s_tracking", "sim_lambda_tracking"):  # the worst over the units
+        worst[prefix] = max((v for n, v in worst.items() if n.startswith(f"{prefix}_")),
+                            default=0.0)
     for name, key in (("sim_s_tracking", "sim_s_tracking"),
                       ("sim_lambda_tracking", "sim_lambda_tracking"),
                       ("velocity_residual", "velocity"), ("coupling_residual", "coupling")):
