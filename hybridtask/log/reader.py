@@ -7,12 +7,14 @@ there: a small file cannot make the reader allocate more than these.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import io
 import json
 import mmap
 import os
+import struct
 import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,7 +24,9 @@ from typing import IO, Any, Literal, cast
 import lz4.frame
 import numpy as np
 import zstandard
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import RecordLengthLimitExceeded
+from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     Channel,
@@ -36,7 +40,7 @@ from mcap.records import (
     Schema,
     Statistics,
 )
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
+from mcap.stream_reader import CRCValidationError, StreamReader
 
 from hybridtask.errors import HybridTaskError, TaskFileError, UnknownNameError
 from hybridtask.inputs import open_input
@@ -44,7 +48,7 @@ from hybridtask.log.decode import decoder, message_fields
 from hybridtask.log.writer import SUMMARY_METADATA
 
 __all__ = ["MAX_CHUNK_BYTES", "MAX_COMPRESSION_RATIO", "MAX_RECORD_BYTES", "LogContents",
-           "log_arrays", "read_log", "summarize_log"]
+           "log_arrays", "read_log", "read_topic", "summarize_log"]
 
 # Our writer closes a chunk at 1 MiB and the mcap CLI at 4 MiB; 64 MiB leaves room for other
 # writers while bounding what one chunk takes to decompress and split into records.
@@ -207,19 +211,89 @@ def _unzstd(data: bytes, size: int) -> bytes:
     return bytes(out)
 
 
-def _records(buf: mmap.mmap) -> Iterator[McapRecord]:
-    """Every record of the log in file order, each chunk's records in place of the chunk.
+class _Reader(StreamReader):
+    """mcap's stream reader, its message indexes skipped unparsed (they are read for the
+    data section's CRC, but the messages themselves are in the chunks)."""
+
+    def _read_record(self, opcode: int, length: int) -> McapRecord | None:
+        if opcode == Opcode.MESSAGE_INDEX:
+            self._stream.read(length)
+            return None
+        return super()._read_record(opcode, length)
+
+
+_RECORD = struct.Struct("<BQ")
+_MESSAGE = struct.Struct("<HIQQ")
+
+
+@dataclass(frozen=True)
+class _Messages:
+    """The message records of a chunk, in order: channel ids, log times, and each one's
+    data as ``data[start:end]``."""
+
+    channel_ids: list[int]
+    log_times: list[int]
+    bounds: list[tuple[int, int]]
+    data: bytes
+
+    def of(self, channels: Mapping[int, object]) -> Iterator[tuple[int, int, bytes]]:
+        """(channel id, log time, data) of the messages on ``channels``."""
+        for cid, log_time, (a, b) in zip(self.channel_ids, self.log_times, self.bounds,
+                                         strict=True):
+            if cid in channels:
+                yield cid, log_time, self.data[a:b]
+
+
+def _chunk_records(chunk: Chunk, index: int) -> Iterator[McapRecord | _Messages]:
+    """The records of a decompressed chunk, its CRC checked (mcap's ``breakup_chunk``):
+    its channels and schemas as records, its messages as one :class:`_Messages` after them
+    (split by ``struct``, ~0.5 µs a message: hybridtask's chunks hold schemas and channels
+    before the messages on them, so the order between kinds does not matter)."""
+    data = chunk.data
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(expected=chunk.uncompressed_crc, actual=zlib.crc32(data),
+                                 record=chunk)
+    at, size = 0, len(data)
+    messages = _Messages([], [], [], data)
+    unpack_record, unpack_message, header = _RECORD.unpack_from, _MESSAGE.unpack_from, \
+        _MESSAGE.size
+    while at < size:
+        if at + 9 > size:
+            raise ValueError(f"chunk {index} ends inside a record's header")
+        opcode, length = unpack_record(data, at)
+        at += 9
+        end = at + length
+        if end > size:
+            raise ValueError(f"chunk {index}: a record of {length:,} bytes runs past its end")
+        if opcode == Opcode.MESSAGE:
+            if length < header:
+                raise ValueError(f"chunk {index}: a message record of {length} bytes")
+            channel_id, _, log_time, _ = unpack_message(data, at)
+            messages.channel_ids.append(channel_id)
+            messages.log_times.append(log_time)
+            messages.bounds.append((at + header, end))
+        elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
+            stream = ReadDataStream(io.BytesIO(data[at:end]))
+            yield Channel.read(stream) if opcode == Opcode.CHANNEL else Schema.read(stream)
+        at = end
+    if messages.channel_ids:
+        yield messages
+
+
+def _records(buf: mmap.mmap) -> Iterator[McapRecord | _Messages]:
+    """Every record of the log in file order, each chunk's records in place of the chunk
+    (its messages as one :class:`_Messages`).
 
     The stream reader checks the chunk CRCs and the data section's CRC (which covers the
     header, attachments and metadata); no record above MAX_RECORD_BYTES is read.
     """
-    reader = StreamReader(cast(IO[bytes], _MapStream(buf)), emit_chunks=True,
-                          validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
+    reader = _Reader(cast(IO[bytes], _MapStream(buf)), emit_chunks=True,
+                     validate_crcs=True, record_size_limit=MAX_RECORD_BYTES)
     chunks = 0
     for record in reader.records:
         if isinstance(record, Chunk):
             chunks += 1
-            yield from breakup_chunk(_inflate(record, chunks), validate_crc=True)
+            yield from _chunk_records(_inflate(record, chunks), chunks)
         else:
             yield record
 
@@ -234,6 +308,9 @@ def _iter_messages(path: Path, topic: str) -> Iterator[tuple[int, dict[str, Any]
                     schemas[record.id] = record
                 elif isinstance(record, Channel) and record.topic == topic:
                     decoders[record.id] = decoder(record, schemas.get(record.schema_id))
+                elif isinstance(record, _Messages):
+                    for cid, log_time, data in record.of(decoders):
+                        yield log_time, decoders[cid](data)
                 elif isinstance(record, Message) and record.channel_id in decoders:
                     yield record.log_time, decoders[record.channel_id](record.data)
                 elif isinstance(record, DataEnd):
@@ -255,8 +332,16 @@ def _check_summary_crc(buf: mmap.mmap, footer: Footer) -> None:
         raise CRCValidationError(expected=footer.summary_crc, actual=actual, record=footer)
 
 
-def _scan(path: Path, buf: mmap.mmap) -> LogContents:
+Decoder = Callable[[Channel, Schema | None], Callable[[bytes], Any]]
+
+
+def _scan(path: Path, buf: mmap.mmap, topic: str | None = None, decode: Decoder = decoder
+          ) -> tuple[LogContents, list[tuple[int, Any]]]:
+    """The log's contents and the messages of ``topic`` (log time [ns], decoded by the
+    function ``decode`` gives for their channel)."""
     library = ""
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    kept: list[tuple[int, int, bytes]] = []
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     counts: dict[int, int] = {}
@@ -268,16 +353,27 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
     start = end = None
     data_end = False
     for record in _records(buf):  # the summary's CRC is checked below
-        if isinstance(record, Message):
+        if isinstance(record, _Messages):
+            for cid, n in collections.Counter(record.channel_ids).items():
+                counts[cid] = counts.get(cid, 0) + n
+            low, high = min(record.log_times), max(record.log_times)
+            start = low if start is None else min(start, low)
+            end = high if end is None else max(end, high)
+            kept.extend(record.of(decoders))
+        elif isinstance(record, Message):
             counts[record.channel_id] = counts.get(record.channel_id, 0) + 1
             start = record.log_time if start is None else min(start, record.log_time)
             end = record.log_time if end is None else max(end, record.log_time)
+            if record.channel_id in decoders:
+                kept.append((record.channel_id, record.log_time, record.data))
         elif isinstance(record, Header):
             library = record.library
         elif isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
             channels[record.id] = record
+            if record.topic == topic:
+                decoders[record.id] = decode(record, schemas.get(record.schema_id))
         elif isinstance(record, Metadata):
             metadata[record.name] = dict(record.metadata)
         elif isinstance(record, Attachment):
@@ -318,7 +414,7 @@ def _scan(path: Path, buf: mmap.mmap) -> LogContents:
         attachments=attachments, media_types=media_types, topics=topics,
         schema_names=schema_names, schemas=topic_schemas, fields=topic_fields,
         start_time=start or 0, end_time=end or 0,
-    )
+    ), [(log_time, decoders[cid](data)) for cid, log_time, data in kept]
 
 
 def read_log(path: str | os.PathLike[str]) -> LogContents:
@@ -327,10 +423,23 @@ def read_log(path: str | os.PathLike[str]) -> LogContents:
     Raises:
         TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
     """
+    return read_topic(path, None)[0]
+
+
+def read_topic(path: str | os.PathLike[str], topic: str | None, decode: Decoder = decoder
+               ) -> tuple[LogContents, list[tuple[int, Any]]]:
+    """:func:`read_log`, and in the same pass every message on ``topic`` as
+    :meth:`LogContents.messages` gives them: ``(log_time ns, message as a dict)`` in file
+    order (none if the log has no such topic); ``decode(channel, schema)`` gives the
+    function decoding a message of a channel (default: every field, as a dict).
+
+    Raises:
+        TaskFileError: the file is missing, unreadable, truncated, corrupt or not MCAP.
+    """
     p = Path(path)
     try:
         with _mapped(p) as buf:
-            return _scan(p, buf)
+            return _scan(p, buf, topic, decode)
     except HybridTaskError:
         raise
     except Exception as e:
