@@ -424,20 +424,13 @@ def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, flo
 
 @app.command()
 def simulate(
-<<<<<<< HEAD
     file: TaskFile,
     torques: Annotated[Path | None, typer.Option(
         "--torques", metavar="LOG.mcap", help="Compiled MCAP whose torques the feedforward "
         "controller applies (default: compile on the fly).")] = None,
-=======
-    file: Annotated[Path, typer.Argument(help="The task file (YAML).")],
-    torques: Annotated[Path | None, typer.Option("--torques", help="Compiled MCAP whose "
-                                                 "torques the feedforward controller applies "
-                                                 "(default: compile on the fly).")] = None,
     allow_other_task: Annotated[bool, typer.Option(
         "--allow-other-task", help="Apply --torques compiled from another task file (its "
         "input_sha256 differs from this task's): robustness studies.")] = False,
->>>>>>> main
     controller: Annotated[str | None, typer.Option(
         "--controller", metavar="feedforward|hybrid", help="The controller (default: the "
         "task's simulate.controller, else feedforward).")] = None,
