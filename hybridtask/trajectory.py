@@ -73,7 +73,8 @@ class Trajectory:
             sdot=stack(lambda b: b.start["sdot"]), sddot=stack(lambda b: b.step["sddot"]),
             lambda_A=lam[:, :d], lambda_R=lam[:, d:], F=stack(lambda b: b.step["F"]),
             checks={name: stack(lambda b, n=name: b.checks[n]) for name in names},
-            **units(system), coordinate_names=env.names, active_names=env.active_names,
+            joint_names=system.robot.joint_names, **units(system), coordinate_names=env.names,
+            active_names=env.active_names,
             reaction_names=env.reaction_names)
 
     def to_dict(self) -> dict[str, Any]:
