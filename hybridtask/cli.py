@@ -41,7 +41,7 @@ app = typer.Typer(
     help="Hybrid force/motion tasks for robots in contact with a dynamic environment "
     "(De Luca & Manes, 1994).",
     no_args_is_help=True,
-    add_completion=True,
+    add_completion=False,  # its options are the callback's own (False defaults, below)
     context_settings={"help_option_names": ["-h", "--help"]},
     pretty_exceptions_enable=False,
     rich_markup_mode=None,
@@ -125,20 +125,38 @@ def _version(value: bool) -> None:
         raise typer.Exit(0)
 
 
+def _completion(install: bool) -> Callable[[typer.Context, typer.CallbackParam, bool], None]:
+    """The callback of --install-completion (or --show-completion): typer's own."""
+    def callback(ctx: typer.Context, param: typer.CallbackParam, value: bool) -> None:
+        if value:
+            from typer.completion import install_callback, show_callback
+
+            (install_callback if install else show_callback)(ctx, param, value)
+    return callback
+
+
 def _help(ctx: typer.Context, value: bool) -> None:
     if value:
         print(ctx.get_help())
         raise typer.Exit(0)
 
 
-# The group's own --help has the default False: typer's built-in one defaults to None, which
-# it coerces through pydantic (0.1 s of imports) before every subcommand, --help included.
+# The group's own --help and completion options have the default False: typer's built-in
+# ones default to None, which it coerces through pydantic (0.1 s of imports) before every
+# subcommand, --help included.
 @app.callback(add_help_option=False)
 def _main(
     version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
                                           help="Print the version and exit.")] = False,
     _help_flag: Annotated[bool, typer.Option("--help", "-h", callback=_help, is_eager=True,
                                              help="Show this message and exit.")] = False,
+    _install: Annotated[bool, typer.Option(
+        "--install-completion", callback=_completion(install=True), is_eager=True,
+        help="Install completion for the current shell.")] = False,
+    _show: Annotated[bool, typer.Option(
+        "--show-completion", callback=_completion(install=False), is_eager=True,
+        help="Show completion for the current shell, to copy it or customize the "
+        "installation.")] = False,
 ) -> None:
     """Hybrid force/motion tasks for robots in contact with a dynamic environment."""
 
@@ -539,6 +557,10 @@ def main() -> None:
     for sig in _SIGNALS:
         signal.signal(sig, _interrupt)
     json_out = "--json" in sys.argv[1:]
+    if "_HYBRIDTASK_COMPLETE" in os.environ:  # the shell asks for completions
+        from typer.completion import completion_init
+
+        completion_init()
     try:
         code = app(standalone_mode=False)
     except _UsageError as e:  # bad options: the same message as click's

@@ -76,7 +76,7 @@ def test_help_shows_the_default_step_limit_of_the_library() -> None:
     from hybridtask.run.reference import MAX_STEPS
 
     _, _, out = _imported("validate", "--help")
-    assert f"[default: {MAX_STEPS}]" in out
+    assert f"[default: {MAX_STEPS}]" in " ".join(out.split())  # however the help wraps
 
 
 def test_version_is_the_installed_one() -> None:
