@@ -3,11 +3,19 @@ dynamic environment, after De Luca & Manes, *Modeling of Robots in Contact with 
 Environment*, IEEE Trans. Robotics and Automation, 1994.
 """
 
-__all__ = ["__version__"]
+from typing import Any
+
+__all__ = ["__version__", "sweep"]
 
 
-def __getattr__(name: str) -> str:
-    """``__version__``, read from the installed metadata on first use (not at import)."""
+def __getattr__(name: str) -> Any:
+    """``__version__``, read from the installed metadata on first use (not at import), and
+    :func:`hybridtask.study.sweep` (imported on first use)."""
+    if name == "sweep":
+        from hybridtask.study import sweep
+
+        globals()["sweep"] = sweep
+        return sweep
     if name != "__version__":
         raise AttributeError(f"module 'hybridtask' has no attribute {name!r}")
     from importlib.metadata import PackageNotFoundError, version

@@ -231,11 +231,13 @@ class _Progress:
     """A rich progress bar on stderr (stdout stays clean for --json): what runs before the
     first sample (e.g. "compiling with gcc"), then the samples done."""
 
-    def __init__(self, description: str, enabled: bool, samples: str | None = None) -> None:
+    def __init__(self, description: str, enabled: bool, samples: str | None = None,
+                 unit: str = "samples", every: int = 50) -> None:
         from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
         self.enabled = enabled
         self._samples = samples or description
+        self._unit, self._every = unit, every
         self._started = False
         self._bar = Progress(TextColumn("{task.description}"), BarColumn(),
                              TextColumn("{task.fields[count]}"), TimeRemainingColumn(),
@@ -255,10 +257,10 @@ class _Progress:
             self._bar.update(self._task, description=name)
 
     def __call__(self, done: int, total: int) -> None:
-        if not self._started or done % 50 == 0 or done == total:
+        if not self._started or done % self._every == 0 or done == total:
             self._started = True
             self._bar.update(self._task, description=self._samples, completed=done,
-                             total=total, count=f"{done}/{total} samples")
+                             total=total, count=f"{done}/{total} {self._unit}")
 
 
 def render_compile(result: CompileResult) -> None:
@@ -451,6 +453,48 @@ def simulate(
             out.print(f"report: {_text(paths['report.html'])}")
         out.print("[green]all checks pass[/]" if result.passed else "[bold red]checks failed[/]")
     raise typer.Exit(0 if result.passed else 1)
+
+
+@app.command()
+def sweep(
+    file: Annotated[Path, typer.Argument(help="The sweep file (YAML).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="The results folder: "
+                                         "results.parquet, results.csv, report.html, "
+                                         "points.jsonl, points/.")],
+    jobs: Annotated[int | None, typer.Option("--jobs", "-j", help="Local worker processes "
+                                             "(default: every core; 1: in this process).")
+                    ] = None,
+    scheduler: Annotated[str | None, typer.Option(
+        "--scheduler", help="Run on the Dask distributed cluster at this address "
+        "(pip install \"hybridtask[cluster]\").")] = None,
+    keep_logs: Annotated[bool, typer.Option("--keep-logs", help="Write each point's MCAP log "
+                                            "to logs/<hash>.mcap.")] = False,
+    force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
+    json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Run a design study: a task varied along axes, one validate, compile or simulate per
+    point; a table and a report. A rerun skips the points already done."""
+    from hybridtask.study import run_sweep
+
+    if jobs is not None and jobs < 1:
+        raise _fail(2, TaskFileError(None, f"--jobs must be at least 1, got {jobs}"), json_out)
+    with _Progress("sweeping", enabled=not json_out, unit="points", every=1) as progress:
+        result = _run(lambda: run_sweep(file, output, jobs=jobs, scheduler=scheduler,
+                                        force=force, keep_logs=keep_logs, progress=progress),
+                      json_out)
+    counts = result.counts()
+    if json_out:
+        print(json.dumps({"sweep": result.spec.name, "points": len(result.points),
+                          "ran": result.ran, "outcomes": counts,
+                          "folder": str(result.folder)}, indent=2))
+    else:
+        out = _out()
+        out.print(f"[bold]{_text(result.spec.name)}[/]: {len(result.points)} points "
+                  f"({result.ran} run now): "
+                  + ", ".join(f"{_text(k)} {v}" for k, v in sorted(counts.items())))
+        out.print(f"table: {_text(result.folder / 'results.parquet')} (and .csv); report: "
+                  f"{_text(result.folder / 'report.html')}")
+    raise typer.Exit(0)
 
 
 def _remove_if_empty(folder: Path) -> None:

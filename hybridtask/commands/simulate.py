@@ -33,11 +33,12 @@ from hybridtask.commands.compile import (
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import McapLogWriter, read_log
-from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
+from hybridtask.model.coupled_kernels import ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, raise_if_interrupted
 from hybridtask.run.blocks import BLOCK, compile_blocks
 from hybridtask.run.checks import CheckResult, CheckTracker, task_tolerances
+from hybridtask.run.kernel_cache import coupled_kernels, sample_kernels
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -49,7 +50,6 @@ from hybridtask.run.reference import (
 )
 from hybridtask.run.sample_checks import tracking
 from hybridtask.run.state import State
-from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
 
@@ -245,8 +245,8 @@ class _HybridController:
         fb = task.task.feedback
         robot = nominal.robot
         self.nominal, self.fb = nominal, fb
-        self.kernels = CoupledKernels(nominal.environment, robot.n, profiles.motion_mask,
-                                      task.task.redundancy.objective)
+        self.kernels = coupled_kernels(nominal.environment, robot.n, profiles.motion_mask,
+                                       task.task.redundancy.objective)
         self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
         self.driven = np.concatenate((~profiles.motion_mask,
                                       np.ones(6 - nominal.environment.e, dtype=bool)))
@@ -296,9 +296,9 @@ class _Plant:
                                     f"positive definite at s₀ (smallest eigenvalue {eig:.3g}) "
                                     f"after --set/--scale of {', '.join(changed) or 'nothing'}")
         self.x0 = State(init.q, init.qdot, init.s, init.sdot)
-        self.kernels = CoupledKernels(env, system.robot.n, profiles.motion_mask, "min_torque")
-        self.fused = SampleKernels(system, profiles.motion_mask, "min_torque",
-                                   with_control=False, drift_control=options.drift_control)
+        self.kernels = coupled_kernels(env, system.robot.n, profiles.motion_mask, "min_torque")
+        self.fused = sample_kernels(system, profiles.motion_mask, "min_torque",
+                                    with_control=False, drift_control=options.drift_control)
 
     def evaluate(self, x: State, u: Array) -> tuple[ForwardDynamics, Array]:
         """The plant's forward dynamics (26)–(29) at x under u, and its powers [W]."""

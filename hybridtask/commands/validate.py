@@ -24,7 +24,6 @@ from numpy.typing import NDArray
 
 from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
 from hybridtask.model.constraints import ContactConstraints
-from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.environment import (
     MAX_CHECK_SAMPLES,
     NON_FINITE_HINT,
@@ -42,6 +41,7 @@ from hybridtask.run.checks import (
     sigma_min_each,
     task_tolerances,
 )
+from hybridtask.run.kernel_cache import coupled_kernels
 from hybridtask.run.reference import (
     MAX_STEPS,
     ReferenceSample,
@@ -381,7 +381,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
     ratio = damping_sample_ratio(rt.B, system, profiles.rate)
     tracker.update("damping_sample_ratio", ratio, 0.0,
                    DAMPING_HINT if ratio > tracker.tolerances["damping_sample_ratio"] else "")
-    kernels = CoupledKernels(env_model, system.robot.n, profiles.motion_mask, "min_torque")
+    kernels = coupled_kernels(env_model, system.robot.n, profiles.motion_mask, "min_torque")
     at_s0 = conditioning(rt.J, kernels.coupling_matrix(rt, init.s, init.sdot), et.Y_R)
     path = _PathCheck(task, env_model, profiles.rate)
     walk = _Walk(system, profiles, tracker, path)

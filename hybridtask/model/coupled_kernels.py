@@ -11,6 +11,7 @@ buffers (~10 µs). ``tests/test_kernels.py`` asserts both agree to 1e-10.
 
 from __future__ import annotations
 
+import copy
 from typing import NamedTuple
 
 import casadi as ca
@@ -186,6 +187,13 @@ class CoupledKernels:
             "hybrid_law", [*robot_in, s_ref, sd_ref, sdd_ref, gains, lam_A_in, lam_R_in, q, qdot,
                            w, p],
             [u_cf, A, rhs, W, u_ref, lam_A, lam_R_in, sdd_cmd, F, Q])
+
+    def rebound(self, env: EnvironmentModel) -> CoupledKernels:
+        """These kernels for ``env``, an environment of the same expressions with other
+        numbers (its parameters are inputs of the kernels): nothing is built."""
+        new = copy.copy(self)
+        new.env = env
+        return new
 
     def forward(self, rt: RobotTerms, s: ArrayLike, sdot: ArrayLike, u: ArrayLike
                 ) -> tuple[ForwardDynamics, Array]:

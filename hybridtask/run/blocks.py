@@ -24,6 +24,7 @@ from hybridtask.errors import HybridTaskError
 from hybridtask.model.coupled_kernels import ControlKernelOutput, ForwardDynamics
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.checks import conditioning
+from hybridtask.run.kernel_cache import sample_kernels
 from hybridtask.run.reference import (
     ReferenceBlock,
     ReferenceSample,
@@ -32,7 +33,7 @@ from hybridtask.run.reference import (
 )
 from hybridtask.run.sample_checks import SAMPLE_CHECKS, CheckContext, check_context
 from hybridtask.run.state import State, Work
-from hybridtask.run.step_kernels import ChainOutput, SampleKernels
+from hybridtask.run.step_kernels import ChainOutput
 
 __all__ = ["BLOCK", "CompileStoppedError", "CompiledBlock", "CompiledSample", "ControlOutput",
            "compile_blocks", "solve_torques"]
@@ -139,7 +140,7 @@ class _Run:
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, objective: str) -> None:
         task, robot, env = system.task, system.robot, system.environment
         init = system.require_initial_state()
-        self.kernels = SampleKernels(system, profiles.motion_mask, objective)
+        self.kernels = sample_kernels(system, profiles.motion_mask, objective)
         self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
         self.objective_inputs = self.kernels.coupled.objective.inputs(task.task.redundancy,
                                                                       init.q)

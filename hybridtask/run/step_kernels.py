@@ -17,6 +17,7 @@ the step-by-step path (Pinocchio + :mod:`hybridtask.model.coupled_kernels` + the
 
 from __future__ import annotations
 
+import copy
 import itertools
 from collections.abc import Callable, Sequence
 from typing import NamedTuple, TypeVar
@@ -132,6 +133,15 @@ class SampleKernels:
         self._repeats: dict[int, tuple[BufferedFunction, int]] = {}
         if with_control:
             self._control = _Call(compiled[1], self._control_sizes)
+
+    def rebound(self, system: ContactSystem) -> SampleKernels:
+        """These kernels with the numbers of ``system``, a system of the same structure
+        (:func:`hybridtask.run.kernel_cache.structure_key`): nothing is built or compiled."""
+        new = copy.copy(self)
+        new._p = np.concatenate((system.environment.p_values, system.robot.placement))
+        new.coupled = self.coupled.rebound(system.environment)
+        new._chains = {n: chain.rebound(new._p) for n, chain in self._chains.items()}
+        return new
 
     def _build_control(self, pose: Callable[..., tuple[ca.SX, ca.SX, ca.SX]],
                        control_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
@@ -332,6 +342,12 @@ class Chain:
             ca.vec(X), ca.vec(Y))]))
         self._n, self._e = n, e
         self._constants = kernels._p
+
+    def rebound(self, constants: Array) -> Chain:
+        """This chain with other numbers (:meth:`SampleKernels.rebound`)."""
+        new = copy.copy(self)
+        new._constants = constants
+        return new
 
     def __call__(self, x: Array, references: Array, kp: float, kd: float,
                  objective_inputs: ArrayLike, h: float, tracked: Array) -> ChainOutput:

@@ -34,10 +34,11 @@ _IDENTIFIER = "^[A-Za-z_][A-Za-z0-9_]*$"  # the schema's pattern of every name
 
 
 @cache
-def load_schema() -> dict[str, Any]:
-    """The task-file JSON Schema shipped as package data (``hybridtask/data``)."""
+def load_schema(resource: str = SCHEMA_RESOURCE) -> dict[str, Any]:
+    """A JSON Schema shipped as package data (``hybridtask/data``): the task file's by
+    default."""
     try:
-        text = resources.files("hybridtask").joinpath("data", SCHEMA_RESOURCE).read_text("utf-8")
+        text = resources.files("hybridtask").joinpath("data", resource).read_text("utf-8")
         schema: dict[str, Any] = json.loads(text)
     except (OSError, ValueError) as e:  # a broken installation, not the user's fault
         raise RuntimeError(f"cannot load the task-file schema: {e}") from e
@@ -45,8 +46,8 @@ def load_schema() -> dict[str, Any]:
 
 
 @cache
-def _validator() -> jsonschema.Draft202012Validator:
-    return jsonschema.Draft202012Validator(load_schema())
+def _validator(resource: str) -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(load_schema(resource))
 
 
 def _describe(value: Any) -> str:
@@ -207,15 +208,17 @@ def _message(error: ValidationError, doc: Document) -> tuple[FieldPath, str, boo
     return path, error.message, False
 
 
-def validate_schema(doc: Document) -> None:
-    """Check ``doc`` against the task schema; raise at the deepest offending node."""
+def validate_schema(doc: Document, resource: str = SCHEMA_RESOURCE, what: str = "task"
+                    ) -> None:
+    """Check ``doc`` against the task schema (or another, ``resource``, of ``what`` files);
+    raise at the deepest offending node."""
     if not isinstance(doc.data, dict):
         raise TaskFileError(
             doc.location(()),
-            f"expected a mapping of task fields at the top level, got {_describe(doc.data)}",
+            f"expected a mapping of {what} fields at the top level, got {_describe(doc.data)}",
         )
     candidates: list[tuple[tuple[int, int, int], Location, str]] = []
-    for error in _validator().iter_errors(doc.data):
+    for error in _validator(resource).iter_errors(doc.data):
         for leaf, override in list(_leaves(error)) or [(error, None)]:
             path, reason, key = _message(leaf, doc)
             if override is not None:

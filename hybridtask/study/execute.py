@@ -1,0 +1,249 @@
+"""Running a sweep: the points' task files, the pending points on a process pool (or a Dask
+cluster), each result appended to ``points.jsonl`` as it finishes (resumable), then the table
+and the report.
+
+A point is keyed by a hash of its full input (its task file, what runs, the figures kept, the
+contents of its URDF and CSV files): a rerun skips the points already in ``points.jsonl``. The
+table is sorted by point index and holds no timings, so the same sweep gives the same table
+whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from hybridtask.errors import TaskFileError
+from hybridtask.inputs import reason_of
+from hybridtask.outputs import (
+    Output,
+    atomic_write_bytes,
+    make_folder,
+    plan_output,
+    raise_if_interrupted,
+    written_by_hybridtask,
+)
+from hybridtask.study.points import Point, sweep_points
+from hybridtask.study.spec import SweepSpec, load_sweep
+from hybridtask.study.worker import PointJob, run_point
+
+if TYPE_CHECKING:
+    import pyarrow as pa
+
+__all__ = ["OUTPUT_FILES", "SweepResult", "run_sweep"]
+
+Progress = Callable[[int, int], None]
+#: what a sweep writes in its folder (and points/<hash>.yaml, logs/<hash>.mcap)
+OUTPUT_FILES = ("points.jsonl", "results.parquet", "results.csv", "report.html", "sweep.json")
+_HEADER = "hybridtask sweep points"
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """A finished sweep: its spec, points, table and where it was written."""
+
+    spec: SweepSpec
+    points: list[Point]
+    table: pa.Table
+    folder: Path
+    ran: int  # points run now (the others were in points.jsonl already)
+
+    def counts(self) -> dict[str, int]:
+        """Points by outcome."""
+        out: dict[str, int] = {}
+        for outcome in self.table.column("outcome").to_pylist():
+            out[outcome] = out.get(outcome, 0) + 1
+        return out
+
+
+class _Folder:
+    """The sweep's folder: a file in it may be replaced if hybridtask wrote it (its mark, or
+    listed in ``sweep.json``), never an input, anything with ``force``."""
+
+    def __init__(self, folder: Path, inputs: tuple[Path, ...], force: bool) -> None:
+        if folder.exists() and not folder.is_dir():
+            raise TaskFileError(None, f"the sweep folder {folder} exists and is not a folder")
+        self.folder, self.inputs, self.force = folder, inputs, force
+        manifest = folder / "sweep.json"
+        self.ours: set[str] = set()
+        if written_by_hybridtask(manifest):
+            try:
+                self.ours = set(json.loads(manifest.read_text("utf-8")).get("files", []))
+            except (OSError, ValueError):
+                self.ours = set()
+
+    def output(self, name: str, what: str) -> Output:
+        path = self.folder / name
+        ours = name in self.ours or name.split("/")[0] in ("points", "logs")
+        out = plan_output(path, self.inputs, force=self.force or ours, what=what)
+        if out is None:
+            raise TaskFileError(None, f"the sweep's {what} cannot be {path}")
+        return out
+
+
+def _done(path: Path, wanted: dict[str, Point]) -> dict[str, dict[str, Any]]:
+    """The rows in ``points.jsonl`` of the points wanted (a line cut short by a kill is
+    skipped: its point runs again)."""
+    rows: dict[str, dict[str, Any]] = {}
+    try:
+        lines = path.read_text("utf-8").splitlines()
+    except FileNotFoundError:
+        return rows
+    for line in lines[1:]:
+        try:
+            entry = json.loads(line)
+        except ValueError:
+            continue
+        if isinstance(entry, dict) and entry.get("hash") in wanted:
+            rows[entry["hash"]] = entry["row"]
+    return rows
+
+
+class _Journal:
+    """``points.jsonl``: one JSON line per finished point, each appended in one write."""
+
+    def __init__(self, output: Output, name: str) -> None:
+        output.check()
+        path = output.path
+        fresh = not path.exists() or path.stat().st_size == 0
+        self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        if fresh:
+            self._write({"hybridtask": _HEADER, "sweep": name})
+
+    def _write(self, entry: dict[str, Any]) -> None:
+        data = (json.dumps(entry, allow_nan=True) + "\n").encode()
+        if os.write(self.fd, data) != len(data):
+            raise OSError("short write to points.jsonl")
+
+    def add(self, point: Point, row: dict[str, Any]) -> None:
+        self._write({"index": point.index, "hash": point.hash, "row": row})
+
+    def close(self) -> None:
+        os.fsync(self.fd)
+        os.close(self.fd)
+
+
+def _local(jobs: list[PointJob], workers: int) -> Iterator[tuple[PointJob, dict[str, Any]]]:
+    """The jobs' rows as they finish: in this process (one worker) or a process pool."""
+    if workers <= 1:
+        for job in jobs:
+            raise_if_interrupted()
+            yield job, run_point(job)
+        return
+    context = multiprocessing.get_context("forkserver")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        futures = {pool.submit(run_point, job): job for job in jobs}
+        try:
+            for future in as_completed(futures):
+                job = futures[future]
+                try:
+                    row = future.result()
+                except Exception as e:  # the worker died: the point is an error, not the sweep
+                    row = {"outcome": "error", "failed": "", "error": f"{type(e).__name__}: {e}"}
+                yield job, row
+        except BaseException:
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+
+
+def _dask(jobs: list[PointJob], address: str) -> Iterator[tuple[PointJob, dict[str, Any]]]:
+    """The jobs' rows from a Dask distributed cluster at ``address``."""
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError as e:
+        raise TaskFileError(None, '--scheduler needs Dask: pip install "hybridtask[cluster]"'
+                            ) from e
+    with Client(address) as client:
+        futures = client.map(run_point, jobs, pure=False)
+        job_of = {f.key: job for f, job in zip(futures, jobs, strict=True)}
+        try:
+            for future in dask_completed(futures):
+                try:
+                    row = future.result()
+                except Exception as e:
+                    row = {"outcome": "error", "failed": "", "error": f"{type(e).__name__}: {e}"}
+                yield job_of[future.key], row
+        except BaseException:
+            client.cancel(futures)
+            raise
+
+
+def _write_points(folder: _Folder, points: Iterable[Point]) -> None:
+    make_folder(folder.folder / "points", "sweep's points")
+    for point in points:
+        name = f"points/{point.hash}.yaml"
+        path = folder.folder / name
+        data = point.text.encode()
+        try:
+            if path.read_bytes() == data:
+                continue
+        except OSError:
+            pass
+        atomic_write_bytes(folder.output(name, "point task file"), data)
+
+
+def run_sweep(sweep: str | Path | SweepSpec, output: str | Path, *, jobs: int | None = None,
+              scheduler: str | None = None, force: bool = False, keep_logs: bool = False,
+              report: bool = True, progress: Progress | None = None) -> SweepResult:
+    """Run the sweep file ``sweep`` into the folder ``output``; see the module docstring.
+
+    ``jobs``: local worker processes (default: every core; 1 runs in this process);
+    ``scheduler``: the address of a Dask scheduler to run on instead; ``keep_logs``: write
+    each point's MCAP log to ``logs/<hash>.mcap``; ``progress(done, total)`` as points finish.
+    """
+    from hybridtask.study.table import build_table, write_table
+
+    spec = sweep if isinstance(sweep, SweepSpec) else load_sweep(Path(sweep))
+    points = sweep_points(spec)
+    folder_path = Path(output)
+    inputs = (spec.path, spec.task)
+    folder = _Folder(folder_path, inputs, force)
+    files = {name: folder.output(name, "sweep output") for name in OUTPUT_FILES}
+    make_folder(folder_path, "sweep")
+    _write_points(folder, points)
+    if keep_logs:
+        make_folder(folder_path / "logs", "sweep's logs")
+    by_hash = {p.hash: p for p in points}
+    rows = _done(files["points.jsonl"].path, by_hash)
+    pending = [p for p in points if p.hash not in rows]
+    todo = [PointJob(p.index, p.hash, str((folder_path / "points" / f"{p.hash}.yaml")
+                                          .resolve()), spec.run, spec.controller, spec.keep,
+                     str((folder_path / "logs" / f"{p.hash}.mcap").resolve()) if keep_logs
+                     else None) for p in pending]
+    total, done = len(points), len(points) - len(pending)
+    if progress is not None:
+        progress(done, total)
+    journal = _Journal(files["points.jsonl"], spec.name)
+    try:
+        results = (_dask(todo, scheduler) if scheduler is not None
+                   else _local(todo, jobs if jobs is not None else (os.cpu_count() or 1)))
+        for job, row in results:
+            point = by_hash[job.hash]
+            journal.add(point, row)
+            rows[point.hash] = row
+            done += 1
+            if progress is not None:
+                progress(done, total)
+    except OSError as e:
+        raise TaskFileError(None, f"cannot append to {files['points.jsonl'].path}: "
+                            f"{reason_of(e)}") from e
+    finally:
+        journal.close()
+    table = build_table(spec, points, rows)
+    write_table(table, files["results.parquet"], files["results.csv"])
+    result = SweepResult(spec, points, table, folder_path, len(pending))
+    if report:
+        from hybridtask.study.report import sweep_report
+
+        atomic_write_bytes(files["report.html"], sweep_report(result).encode())
+    manifest = {"hybridtask": "sweep", "sweep": spec.name, "points": len(points),
+                "files": [*OUTPUT_FILES, "points", "logs"]}
+    atomic_write_bytes(files["sweep.json"], (json.dumps(manifest, indent=2) + "\n").encode())
+    return result
