@@ -16,7 +16,7 @@ import hashlib
 import shutil
 import weakref
 from collections import OrderedDict
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from typing import TypeVar
 
 import numpy as np
@@ -28,14 +28,13 @@ from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.step_kernels import SampleKernels
 
-__all__ = ["CACHE_SIZE", "cache_stats", "clear", "coupled_kernels", "sample_kernels",
-           "structure_key"]
+__all__ = ["CACHE_SIZE", "cache_stats", "cached", "clear", "coupled_kernels",
+           "environment_key", "sample_kernels", "structure_key"]
 
 #: kernels kept per process, least recently used dropped first
-CACHE_SIZE = 8
+CACHE_SIZE = 16
 K = TypeVar("K")
-_sample: OrderedDict[Hashable, SampleKernels] = OrderedDict()
-_coupled: OrderedDict[Hashable, CoupledKernels] = OrderedDict()
+_kernels: OrderedDict[Hashable, object] = OrderedDict()
 _stats = {"hits": 0, "builds": 0}
 _env_keys: weakref.WeakKeyDictionary[EnvironmentModel, str] = weakref.WeakKeyDictionary()
 _robot_keys: weakref.WeakKeyDictionary[ContactSystem, str] = weakref.WeakKeyDictionary()
@@ -45,7 +44,8 @@ def _sha(*parts: str) -> str:
     return hashlib.sha256("\0".join(parts).encode("utf-8", "surrogatepass")).hexdigest()
 
 
-def _environment_key(env: EnvironmentModel) -> str:
+def environment_key(env: EnvironmentModel) -> str:
+    """A SHA-256 of the environment's expressions (its functions of s, ṡ and p)."""
     key = _env_keys.get(env)
     if key is None:
         key = _env_keys[env] = _sha(env._terms_fn.serialize(), env._energy_fn.serialize())
@@ -59,7 +59,7 @@ def structure_key(system: ContactSystem) -> str:
         robot = system.robot
         key = _robot_keys[system] = _sha(robot.unplaced_model.saveToString(),
                                          str(robot.parent_frame_id),
-                                         _environment_key(system.environment))
+                                         environment_key(system.environment))
     return key
 
 
@@ -68,45 +68,40 @@ def _where() -> str:
     return str(robot_terms._cache_dir()) if shutil.which("gcc") else "no gcc"
 
 
-def _get(cache: OrderedDict[Hashable, K], key: Hashable) -> K | None:
-    found = cache.get(key)
+def cached(key: Hashable, build: Callable[[], K]) -> tuple[K, bool]:
+    """The kernel cached under ``key`` (and True), else ``build()``'s, cached (and False)."""
+    key = (key, _where())
+    found = _kernels.get(key)
     if found is not None:
-        cache.move_to_end(key)
+        _kernels.move_to_end(key)
         _stats["hits"] += 1
-    return found
-
-
-def _put(cache: OrderedDict[Hashable, K], key: Hashable, value: K) -> K:
+        return found, True  # type: ignore[return-value]
     _stats["builds"] += 1
-    cache[key] = value
-    while len(cache) > CACHE_SIZE:
-        cache.popitem(last=False)
-    return value
+    value = _kernels[key] = build()
+    while len(_kernels) > CACHE_SIZE:
+        _kernels.popitem(last=False)
+    return value, False
 
 
 def sample_kernels(system: ContactSystem, motion_mask: ArrayLike, objective: str, *,
                    with_control: bool = True, drift_control: bool = True) -> SampleKernels:
     """:class:`SampleKernels` of ``system``: built once per structure, then rebound to the
     numbers of each system (:meth:`SampleKernels.rebound`)."""
-    key = (structure_key(system), tuple(np.asarray(motion_mask, dtype=bool).tolist()),
-           objective, with_control, drift_control, _where())
-    found = _get(_sample, key)
-    if found is None:
-        return _put(_sample, key, SampleKernels(system, motion_mask, objective,
-                                                with_control=with_control,
-                                                drift_control=drift_control))
-    return found.rebound(system)
+    key = ("sample", structure_key(system), tuple(np.asarray(motion_mask, dtype=bool).tolist()),
+           objective, with_control, drift_control)
+    kernels, hit = cached(key, lambda: SampleKernels(system, motion_mask, objective,
+                                                     with_control=with_control,
+                                                     drift_control=drift_control))
+    return kernels.rebound(system) if hit else kernels
 
 
 def coupled_kernels(env: EnvironmentModel, n: int, motion_mask: ArrayLike,
                     objective: str) -> CoupledKernels:
     """:class:`CoupledKernels` of ``env``, built once per structure, rebound to its numbers."""
-    key = (_environment_key(env), n, tuple(np.asarray(motion_mask, dtype=bool).tolist()),
-           objective)
-    found = _get(_coupled, key)
-    if found is None:
-        return _put(_coupled, key, CoupledKernels(env, n, motion_mask, objective))
-    return found.rebound(env)
+    key = ("coupled", environment_key(env), n,
+           tuple(np.asarray(motion_mask, dtype=bool).tolist()), objective)
+    kernels, hit = cached(key, lambda: CoupledKernels(env, n, motion_mask, objective))
+    return kernels.rebound(env) if hit else kernels
 
 
 def cache_stats() -> dict[str, int]:
@@ -116,6 +111,5 @@ def cache_stats() -> dict[str, int]:
 
 def clear() -> None:
     """Forget every cached kernel (and the counts)."""
-    _sample.clear()
-    _coupled.clear()
+    _kernels.clear()
     _stats.update(hits=0, builds=0)

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import weakref
 from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -302,17 +301,13 @@ class _BlockKernel:
 #: samples the reference computes at a time, at least (see :func:`reference_blocks`)
 CHUNK = 256
 
-_KERNELS: weakref.WeakKeyDictionary[EnvironmentModel, dict[tuple[bytes, int], _BlockKernel]] = (
-    weakref.WeakKeyDictionary())
-
-
 def _kernel(env: EnvironmentModel, motion_mask: NDArray[np.bool_], n: int) -> _BlockKernel:
-    """The compiled block of ``env`` (built once per mode mix and block size)."""
-    built = _KERNELS.setdefault(env, {})
-    key = (motion_mask.tobytes(), n)
-    if key not in built:
-        built[key] = _BlockKernel(env, motion_mask, n)
-    return built[key]
+    """The compiled block of ``env``'s expressions (built once per process, mode mix and block
+    size: the numbers are inputs; :mod:`hybridtask.run.kernel_cache`)."""
+    from hybridtask.run.kernel_cache import cached, environment_key
+
+    key = ("reference", environment_key(env), motion_mask.tobytes(), n)
+    return cached(key, lambda: _BlockKernel(env, motion_mask, n))[0]
 
 
 def _singular_values(lhs: Array) -> Array:

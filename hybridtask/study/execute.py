@@ -111,9 +111,12 @@ class _Journal:
     def __init__(self, output: Output, name: str) -> None:
         output.check()
         path = output.path
-        fresh = not path.exists() or path.stat().st_size == 0
+        size = path.stat().st_size if path.exists() else 0
+        cut = size > 0 and not path.read_bytes().endswith(b"\n")  # a line cut by a kill
         self.fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
-        if fresh:
+        if cut:
+            os.write(self.fd, b"\n")
+        if size == 0:
             self._write({"hybridtask": _HEADER, "sweep": name})
 
     def _write(self, entry: dict[str, Any]) -> None:

@@ -103,7 +103,13 @@ def run_point(job: PointJob) -> dict[str, Any]:
         if failed:
             row.update(outcome="check failed", failed=",".join(failed))
     except TaskFileError as e:
-        row.update(outcome="invalid", error=str(e))
+        row.update(outcome="invalid", error=_relative(str(e), job))
     except Exception as e:  # contained: the point is recorded, the sweep goes on
-        row.update(outcome="error", error=f"{type(e).__name__}: {e}")
+        row.update(outcome="error", error=_relative(f"{type(e).__name__}: {e}", job))
     return row
+
+
+def _relative(message: str, job: PointJob) -> str:
+    """The message with the point's file as ``points/<hash>.yaml`` (the sweep folder's own
+    path is no part of the table)."""
+    return message.replace(job.task, f"points/{Path(job.task).name}")
