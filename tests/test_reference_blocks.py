@@ -14,7 +14,7 @@ from helpers import with_parameters
 
 from hybridtask.errors import NonFiniteError, SingularEnvironmentError
 from hybridtask.model.environment import EnvironmentModel
-from hybridtask.run import reference
+from hybridtask.run import kernel_cache, reference
 from hybridtask.run.profiles import _Jerk, _Table
 from hybridtask.run.reference import (
     ReferenceSample,
@@ -91,11 +91,13 @@ def test_other_numbers_generate_the_same_code(monkeypatch: pytest.MonkeyPatch) -
     task = load_builtin("drawer_friction")
     runs = []
     for t in (task, with_parameters(task, m_d=4.5, F_c=2.0, b_d=7.0)):
+        kernel_cache.clear()  # build each (a sweep would reuse the first: the same code)
         env, profiles = _setup(t)
         got = list(reference_trajectory(profiles, env, rate=ORACLE_RATE))
         _assert_same(got, list(reference_oracle.reference_trajectory(profiles, env,
                                                                      rate=ORACLE_RATE)))
         runs.append(np.array([x.s for x in got]))
+    kernel_cache.clear()  # the uncompiled kernels are no other test's
     sources = []
     for fn in built:
         generator = ca.CodeGenerator(f"{fn.name()}.c", {"with_header": False})

@@ -65,7 +65,7 @@ def _absolute_inputs(data: dict[str, Any], folder: Path) -> list[Path]:
     if isinstance(robot, dict) and isinstance(robot.get("urdf"), str):
         robot["urdf"] = str((folder / robot["urdf"]).resolve())
         files.append(Path(robot["urdf"]))
-    section = data.get("task") if isinstance(data.get("task"), dict) else {}
+    section: dict[str, Any] = data["task"] if isinstance(data.get("task"), dict) else {}
     for kind in ("motion", "force"):
         for profile in (section.get(kind) or {}).values():
             if isinstance(profile, dict) and isinstance(profile.get("csv"), str):

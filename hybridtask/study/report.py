@@ -22,7 +22,7 @@ from hybridtask.outputs import GENERATOR
 if TYPE_CHECKING:
     from hybridtask.study.execute import SweepResult
 
-__all__ = ["key_figure", "sweep_report"]
+__all__ = ["feasibility_map", "key_figure", "sweep_report"]
 
 _DPI = 100
 _MARKERS = ("x", "s", "^", "v", "D", "P", "*", "<", ">", "h")
@@ -40,12 +40,12 @@ def key_figure(columns: list[str]) -> tuple[str, str] | None:
     return None
 
 
-def _png(fig: plt.Figure) -> str:
+def _png(fig: plt.Figure) -> bytes:
     buffer = io.BytesIO()
     fig.tight_layout()
     fig.savefig(buffer, format="png", dpi=_DPI, metadata={"Software": GENERATOR})
     plt.close(fig)
-    return base64.b64encode(buffer.getvalue()).decode()
+    return buffer.getvalue()
 
 
 def _floats(values: list[Any]) -> np.ndarray:
@@ -56,7 +56,13 @@ def _label(name: str, unit: str) -> str:
     return f"{name} [{unit or '-'}]"
 
 
-def _map(r: SweepResult, x: str, y: str, figure: tuple[str, str] | None) -> str:
+def feasibility_map(r: SweepResult, x: str, y: str) -> bytes:
+    """The PNG of the points over axes x and y, coloured by the key figure, failed ones marked
+    by their first failing check."""
+    return _map(r, x, y, key_figure(r.table.column_names))
+
+
+def _map(r: SweepResult, x: str, y: str, figure: tuple[str, str] | None) -> bytes:
     """Two grid axes: points coloured by the figure, failed ones marked by the check."""
     t, units = r.table, {a.name: a.unit for a in r.spec.axes}
     X, Y = _floats(t.column(x).to_pylist()), _floats(t.column(y).to_pylist())
@@ -82,7 +88,7 @@ def _map(r: SweepResult, x: str, y: str, figure: tuple[str, str] | None) -> str:
     return _png(fig)
 
 
-def _line(r: SweepResult, x: str, figure: tuple[str, str]) -> str:
+def _line(r: SweepResult, x: str, figure: tuple[str, str]) -> bytes:
     t, unit = r.table, next(a.unit for a in r.spec.axes if a.name == x)
     X, V = _floats(t.column(x).to_pylist()), _floats(t.column(figure[0]).to_pylist())
     ok = np.array([o == "ok" for o in t.column("outcome").to_pylist()])
@@ -97,7 +103,7 @@ def _line(r: SweepResult, x: str, figure: tuple[str, str]) -> str:
     return _png(fig)
 
 
-def _distribution(r: SweepResult, figure: tuple[str, str]) -> str:
+def _distribution(r: SweepResult, figure: tuple[str, str]) -> bytes:
     V = _floats(r.table.column(figure[0]).to_pylist())
     V = np.sort(V[np.isfinite(V)])
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), dpi=_DPI)
@@ -114,11 +120,11 @@ def _distribution(r: SweepResult, figure: tuple[str, str]) -> str:
     return _png(fig)
 
 
-def _axis_hist(r: SweepResult, name: str, unit: str) -> str:
+def _axis_hist(r: SweepResult, name: str, unit: str) -> bytes:
     V = _floats(r.table.column(name).to_pylist())
     ok = np.array([o == "ok" for o in r.table.column("outcome").to_pylist()])
     fig, ax = plt.subplots(figsize=(6, 4), dpi=_DPI)
-    bins = np.histogram_bin_edges(V, bins=max(5, min(30, len(V) // 5)))
+    bins = np.histogram_bin_edges(V, bins=max(5, min(30, len(V) // 5))).tolist()
     ax.hist([V[ok], V[~ok]], bins=bins, stacked=True, label=["ok", "failed"],
             color=["tab:blue", "tab:red"])
     ax.set_xlabel(_label(name, unit))
@@ -146,7 +152,7 @@ def sweep_report(r: SweepResult) -> str:
     figure = key_figure(t.column_names)
     grids = [a for a in spec.axes if not a.random]
     randoms = [a for a in spec.axes if a.random]
-    images: list[tuple[str, str]] = []
+    images: list[tuple[str, bytes]] = []
     if len(grids) >= 2:
         images.append((f"feasibility map over {grids[0].name} and {grids[1].name}",
                        _map(r, grids[0].name, grids[1].name, figure)))
@@ -175,7 +181,8 @@ def sweep_report(r: SweepResult) -> str:
                    f"({esc(a.mode)}), {esc(a.kind)} "
                    f"{esc(', '.join(f'{v:g}' for v in a.values[:8]))}"
                    f"{'…' if len(a.values) > 8 else ''}</li>" for a in spec.axes)
-    pictures = "".join(f"<figure><img alt='{esc(name)}' src='data:image/png;base64,{data}'/>"
+    pictures = "".join(f"<figure><img alt='{esc(name)}' src='data:image/png;base64,"
+                       f"{base64.b64encode(data).decode()}'/>"
                        f"<figcaption>{esc(name)}</figcaption></figure>" for name, data in images)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta name="generator" content="{GENERATOR} {__version__}">

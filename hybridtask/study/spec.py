@@ -140,7 +140,7 @@ def apply_value(data: dict[str, Any], path: FieldPath, mode: str, value: float,
             raise TaskFileError(where, f"the task has no field {_text(path)}")
     elif not isinstance(node, dict):
         raise TaskFileError(where, f"the task has no field {_text(path)}")
-    current = node[last] if isinstance(node, list) or last in node else None
+    current = node.get(last) if isinstance(node, dict) else node[int(last)]
     if current is None and path[:2] == ("simulate", "set"):
         current = data.get("parameters", {}).get(last)
     if current is None and path[:2] == ("simulate", "scale"):
