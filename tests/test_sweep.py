@@ -180,3 +180,21 @@ def test_python_api_returns_the_table(door_table: tuple[Path, bytes], tmp_path: 
     table = hybridtask.sweep(DATA / "door_small.yaml", copy, jobs=1)
     assert table.num_rows == 3 and table.column("outcome").to_pylist()[0] == "invalid"
     assert json.loads((copy / "sweep.json").read_text())["points"] == 3
+
+
+def test_random_axes_simulate_the_perturbed_plant(tmp_path: Path) -> None:
+    """Seeded random axes over simulate's plant: the same draws each time, tracking kept,
+    histograms and empirical CDFs in the report."""
+    spec = load_sweep(DATA / "crank_robust_small.yaml")
+    from hybridtask.study.points import axis_values
+
+    values = axis_values(spec)
+    assert values == axis_values(spec) and len(values) == 2
+    assert all(1.0 <= v["mass"] <= 1.2 for v in values)
+    rows = run_sweep(spec, tmp_path / "out", jobs=1).table.to_pylist()
+    assert [r["outcome"] for r in rows] == ["ok", "ok"]
+    assert all(0 < r["tracking.s_D.max"] < 1e-3 for r in rows)
+    point = (tmp_path / "out" / "points" / f"{rows[0]['hash']}.yaml").read_text()
+    assert f"m_c: {values[0]['mass']!r}" in point and "y_A: " in point
+    page = (tmp_path / "out" / "report.html").read_text()
+    assert "empirical CDF" in page and page.count("data:image/png;base64,") == 3
