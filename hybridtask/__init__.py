@@ -30,6 +30,7 @@ __all__ = [
     "load_task",
     "read_log",
     "simulate",
+    "sweep",
     "validate",
 ]
 
@@ -43,6 +44,7 @@ _EXPORTS = {
     "load_task": ("hybridtask.taskfile.parse", "load_task"),
     "read_log": ("hybridtask.trajectory", "read_trajectory"),
     "simulate": ("hybridtask.commands.simulate", "simulate_task"),
+    "sweep": ("hybridtask.study", "sweep"),
     "validate": ("hybridtask.commands.validate", "validate_task"),
 }
 

@@ -173,7 +173,7 @@ def test_one_build_serves_a_perturbed_plant() -> None:
         plant_task.robot, damping=tuple(0.2 + 0.1 * i for i in range(6))))
     nominal, plant = build_system(task), build_system(plant_task)
     mask = task_profiles(task, nominal.environment).motion_mask
-    shared = SampleKernels(nominal, mask, "min_torque").with_system(plant)
+    shared = SampleKernels(nominal, mask, "min_torque").rebound(plant)
     own = SampleKernels(plant, mask, "min_torque", with_control=False)
     init = plant.require_initial_state()
     x = State(init.q, init.qdot, init.s, init.sdot)

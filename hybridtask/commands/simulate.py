@@ -43,6 +43,7 @@ from hybridtask.outputs import Output
 from hybridtask.run.blocks import BLOCK, compile_blocks
 from hybridtask.run.checks import CheckResult, CheckTracker, task_tolerances
 from hybridtask.run.energy import EnergyAccount
+from hybridtask.run.kernel_cache import sample_kernels
 from hybridtask.run.loop import Observer, PlantBlock, Progress, run_blocks
 from hybridtask.run.reference import (
     MAX_STEPS,
@@ -222,16 +223,16 @@ def _kernels(nominal: ContactSystem, plant: ContactSystem, profiles: TaskProfile
     are the functions' inputs."""
     mask, objective = profiles.motion_mask, nominal.task.task.redundancy.objective
     if options.controller == "hybrid":
-        return SampleKernels(plant, mask, objective, drift_control=options.drift_control,
-                             with_measurement=True), None
+        return sample_kernels(plant, mask, objective, drift_control=options.drift_control,
+                              with_measurement=True), None
     if options.torques is not None:
-        return SampleKernels(plant, mask, "min_torque", with_control=False,
-                             drift_control=options.drift_control), None
-    law = SampleKernels(nominal, mask, objective)
+        return sample_kernels(plant, mask, "min_torque", with_control=False,
+                              drift_control=options.drift_control), None
+    law = sample_kernels(nominal, mask, objective)
     if options.drift_control:
-        return law.with_system(plant), law
-    return SampleKernels(plant, mask, "min_torque", with_control=False,
-                         drift_control=False), law
+        return law.rebound(plant), law
+    return sample_kernels(plant, mask, "min_torque", with_control=False,
+                          drift_control=False), law
 
 
 def _require_same_task(path: Path, summary: Mapping[str, object], task: Task) -> None:

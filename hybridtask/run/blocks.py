@@ -24,6 +24,7 @@ from hybridtask.errors import HybridTaskError
 from hybridtask.model.coupled_kernels import ControlKernelOutput, ForwardDynamics
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.checks import conditioning
+from hybridtask.run.kernel_cache import sample_kernels
 from hybridtask.run.reference import (
     ReferenceBlock,
     ReferenceSample,
@@ -140,7 +141,7 @@ class _Run:
                  kernels: SampleKernels | None = None) -> None:
         task, robot, env = system.task, system.robot, system.environment
         init = system.require_initial_state()
-        self.kernels = kernels or SampleKernels(system, profiles.motion_mask, objective)
+        self.kernels = kernels or sample_kernels(system, profiles.motion_mask, objective)
         self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
         self.objective_inputs = self.kernels.coupled.objective.inputs(task.task.redundancy,
                                                                       init.q)

@@ -20,9 +20,9 @@ from numpy.typing import NDArray
 
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError
-from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.system import ContactSystem
 from hybridtask.run.blocks import BLOCK, solve_torques
+from hybridtask.run.kernel_cache import coupled_kernels
 from hybridtask.run.loop import PlantBlock
 from hybridtask.run.reference import ReferenceBlock, TaskProfiles
 from hybridtask.run.sample_checks import SIMULATION_CHECKS, CheckContext
@@ -57,7 +57,7 @@ class Plant:
         self.velocity0 = system.velocity_residual(robot.terms(init.q, init.qdot),
                                                   env.terms(init.s, init.sdot), init.qdot,
                                                   init.sdot)
-        self.coupled = CoupledKernels(env, robot.n, profiles.motion_mask, "min_torque")
+        self.coupled = coupled_kernels(env, robot.n, profiles.motion_mask, "min_torque")
         self.nx = 2 * robot.n + 2 * env.e
 
     def measured(self, model: ContactSystem, x: State, u: Array) -> Array:
@@ -146,7 +146,7 @@ class HybridController:
         fb = task.task.feedback
         robot = nominal.robot
         self.nominal, self.fb = nominal, fb
-        self.kernels = CoupledKernels(nominal.environment, robot.n, profiles.motion_mask,
+        self.kernels = coupled_kernels(nominal.environment, robot.n, profiles.motion_mask,
                                       task.task.redundancy.objective)
         self.qp = TorqueQP(robot.n, -robot.effort_limit, robot.effort_limit)
         self.driven = np.concatenate((~profiles.motion_mask,

@@ -141,6 +141,15 @@ class SampleKernels:
         if with_measurement:
             self._measurement: ca.Function = compiled[-1]
 
+    def rebound(self, system: ContactSystem) -> SampleKernels:
+        """These kernels with the numbers of ``system``, a system of the same structure
+        (:func:`hybridtask.run.kernel_cache.structure_key`): nothing is built or compiled."""
+        new = copy.copy(self)
+        new._p = np.concatenate((system.environment.p_values, system.robot.placement))
+        new.coupled = self.coupled.rebound(system.environment)
+        new._chains = {n: chain.rebound(new._p) for n, chain in self._chains.items()}
+        return new
+
     def _build_control(self, pose: Callable[..., tuple[ca.SX, ca.SX, ca.SX]],
                        control_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
                        p: ca.SX, r: ca.SX) -> ca.Function:
@@ -160,17 +169,6 @@ class SampleKernels:
                             for o in self.coupled._control.shapes]
         return ca.Function("hybrid_law_sample", [ca.vertcat(q, qd, s, sd, *extra, w, p, r)],
                            [ca.densify(ca.vertcat(*outs))], {"cse": True})
-
-    def with_system(self, system: ContactSystem) -> SampleKernels:
-        """The same functions for another system of the same structure (another task's
-        numbers: its environment's parameters, its robot's placement, damping and
-        armature are inputs, never constants in the code)."""
-        other = copy.copy(self)
-        other._p = np.concatenate((system.environment.p_values, system.robot.placement))
-        if other._p.shape != self._p.shape:
-            raise ValueError("the system's parameters do not fit these kernels")
-        other._chains, other._repeats = {}, {}
-        return other
 
     def _build_measurement(self, forward_fn: ca.Function, robot_in: Callable[..., list[ca.SX]],
                            Y: ca.Function, p: ca.SX, r: ca.SX) -> ca.Function:
@@ -374,6 +372,12 @@ class Chain:
             ca.vec(X), ca.vec(Y))]))
         self._n, self._e = n, e
         self._constants = kernels._p
+
+    def rebound(self, constants: Array) -> Chain:
+        """This chain with other numbers (:meth:`SampleKernels.rebound`)."""
+        new = copy.copy(self)
+        new._constants = constants
+        return new
 
     def __call__(self, x: Array, references: Array, kp: float, kd: float,
                  objective_inputs: ArrayLike, h: float, tracked: Array) -> ChainOutput:
