@@ -293,6 +293,7 @@ def compile_cmd(
                                                "the task's).")] = None,
     force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    profile: Annotated[str, typer.Option("--profile", help=_PROFILE_HELP)] = "foxglove",
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
@@ -306,7 +307,8 @@ def compile_cmd(
     with (_Progress("compiling", enabled=not json_out, samples="compiling samples") as progress,
           build_phases(progress.phase)):
         result = _run(lambda: compile_task(file, out, rate=rate, force=force,
-                                           max_steps=max_steps, progress=progress), json_out)
+                                           max_steps=max_steps, progress=progress,
+                                           log_profile=profile), json_out)
     if json_out:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -364,6 +366,8 @@ def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, flo
 
 _MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may take; a longer "
                    "run is refused before it starts.")
+_PROFILE_HELP = ("The MCAP log's profile: foxglove (protobuf, Foxglove's schemas) or ros2 (CDR, "
+                 "standard ROS 2 messages, for ros2 bag play).")
 _FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
                "the run, never a device or folder).")
 
@@ -398,6 +402,7 @@ def simulate(
                                                 "the task; /dev/null: none).")] = None,
     force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    profile: Annotated[str, typer.Option("--profile", help=_PROFILE_HELP)] = "foxglove",
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
@@ -410,7 +415,7 @@ def simulate(
         controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),
         scale=_assignments(scale or [], "--scale", json_out), robot_damping_scale=damping_scale,
         substeps=substeps, drift_control=not no_drift_control, duration=duration,
-        max_steps=max_steps)
+        max_steps=max_steps, log_profile=profile)
     task = _run(lambda: load_task(file), json_out)
     folder = output if output is not None else file.parent / f"{file.stem}-simulation"
     inputs = (*task.input_files, *(() if torques is None else (torques,)))

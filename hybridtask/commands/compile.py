@@ -16,12 +16,14 @@ import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
+from hybridtask.log.ros2 import Ros2LogWriter, log_writer_class
 from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output, raise_if_interrupted
@@ -144,8 +146,9 @@ class _CompileRun:
     """What compile accumulates over the samples: checks, peaks, energy, the log."""
 
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                 output: Output | None) -> None:
+                 output: Output | None, log_profile: str) -> None:
         self.system, self.profiles, self.tracker, self.output = system, profiles, tracker, output
+        self.log_profile = log_profile
         n = system.robot.n
         self.peak, self.peak_t = np.zeros(n), np.zeros(n)
         self.energy: _EnergyAccount | None = None
@@ -163,7 +166,7 @@ class _CompileRun:
             self.energy = _EnergyAccount(system, block.state(0))
         if self.writer is None and self.output is not None:
             self.writer = open_log(self.output, system, tuple(block.checks),
-                                   desired_names(system))
+                                   desired_names(system), self.log_profile)
         u = np.abs(block.u)
         rows = np.argmax(u, axis=0)
         peaks = u[rows, np.arange(u.shape[1])]
@@ -201,8 +204,10 @@ class _CompileRun:
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, objective: str | None = None,
                  force: bool = False, max_steps: int = MAX_STEPS,
-                 progress: Progress | None = None) -> CompileResult:
-    """Compile a task file into torques; write the MCAP log to ``output`` if given.
+                 progress: Progress | None = None, log_profile: str = "foxglove"
+                 ) -> CompileResult:
+    """Compile a task file into torques; write the MCAP log to ``output`` if given, in the
+    ``log_profile`` (``foxglove``, ``ros2``: :mod:`hybridtask.log.ros2`).
 
     ``output`` may replace only a regular file that is none of the task's inputs and that
     hybridtask wrote (any regular file that is no input with ``force``); ``/dev/null``
@@ -210,6 +215,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     samples is refused before it starts.
     """
     start = time.perf_counter()
+    log_writer_class(log_profile)
     task = source if isinstance(source, Task) else load_task(Path(source))
     system = build_system(task)
     robot = system.robot
@@ -217,7 +223,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)
     tolerances = task_tolerances(task.checks)
     target = None if output is None else plan_log(output, task.input_files, force)
-    run = _CompileRun(system, profiles, CheckTracker(tolerances), target)
+    run = _CompileRun(system, profiles, CheckTracker(tolerances), target, log_profile)
     init = system.require_initial_state()
     ratio = damping_sample_ratio(robot.mass_matrix(init.q), system, profiles.rate)
     run.tracker.update("damping_sample_ratio", ratio, 0.0, DAMPING_HINT if ratio > tolerances[
@@ -262,17 +268,21 @@ def _sha256(text: str) -> str:
 
 
 def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...],
-             desired_names: tuple[str, ...]) -> McapLogWriter:
-    """The MCAP writer for a system (§11 layout), the task file and URDF attached."""
+             desired_names: tuple[str, ...], profile: str = "foxglove") -> McapLogWriter:
+    """The MCAP writer for a system (§11 layout) in the log ``profile``, the task file and
+    URDF attached (and on ``/robot_description`` in the ``ros2`` profile)."""
     task, env_model, robot = system.task, system.environment, system.robot
-    writer = McapLogWriter(
+    cls = log_writer_class(profile)
+    extra: dict[str, Any] = {"robot_description": robot.urdf_text} if cls is Ros2LogWriter else {}
+    writer = cls(
         output.path, guard=output.check, joint_names=robot.joint_names,
         coordinate_names=env_model.names,
         active_names=env_model.active_names, reaction_names=env_model.reaction_names,
         check_names=check_names, desired_names=desired_names,
         frame_names=(*robot.link_names, "environment_contact"),
         attachments=[(task.path.name, "application/yaml", task.source.encode()),
-                     (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
+                     (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())],
+        **extra)
     return writer.__enter__()
 
 

@@ -33,6 +33,7 @@ from hybridtask.commands.compile import (
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import McapLogWriter, read_log
+from hybridtask.log.ros2 import log_writer_class
 from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, raise_if_interrupted
@@ -84,6 +85,7 @@ class SimulationOptions:
     drift_control: bool = True
     duration: float | None = None  # [s], default the task's
     max_steps: int = MAX_STEPS  # samples × substeps a run may take
+    log_profile: str = "foxglove"  # the MCAP log's: "foxglove" | "ros2" (hybridtask.log.ros2)
 
 
 @dataclass
@@ -372,7 +374,8 @@ class _Record:
             checks = {k: v for k, v in checks.items() if k != "velocity_residual"}
             desired = desired_values(self.nominal, ref, ref.lambda_A)
             if self.writer is None:
-                self.writer = open_log(self.log, system, tuple(checks), tuple(desired))
+                self.writer = open_log(self.log, system, tuple(checks), tuple(desired),
+                                       self.plant.options.log_profile)
             self.writer.write_sample(
                 ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(system, x),
                 s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
@@ -413,6 +416,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     if options.controller not in CONTROLLERS:
         raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
                             f"controllers: {', '.join(CONTROLLERS)}")
+    log_writer_class(options.log_profile)  # an unknown profile is refused before the run
     if options.substeps < 1:  # too many are refused by the work limit, with the others
         raise TaskFileError(None, f"--substeps must be at least 1, got {options.substeps}")
     plant_task = _plant_task(nominal_task, options)

@@ -301,12 +301,6 @@ class McapLogWriter:
         self._queue: list[tuple[int, tuple[tuple[str, str], ...], np.ndarray]] = []
         self._state = "open"  # "open", "closed" (renamed to path) or "aborted"
         self._guard = guard
-        options = MCAPWriteOptions(
-            compression=MCAPCompression.Zstd, profile=PROFILE, chunk_size=chunk_size,
-            calculate_chunk_crcs=True, calculate_data_section_crc=True,
-            calculate_summary_section_crc=True, calculate_attachment_crcs=True,
-            compression_threads=0,  # in this thread: no thread pool per log
-        )
         # The temporary file, the SDK's writer on it and their removal come into being
         # together: an interrupt between two of them would leave a file behind, or a writer
         # that writes to a closed file when it is collected.
@@ -318,10 +312,8 @@ class McapLogWriter:
             self._mcap_ref: list[Any] = []  # the SDK's writer, for the finalizer to close
             self._finalizer = weakref.finalize(self, _discard, file, name, self._mcap_ref)
             try:
-                self._context = foxglove.Context()
                 self._sink = _Sink(file)
-                self._mcap = foxglove.open_mcap(self._sink, context=self._context,
-                                                writer_options=options)
+                self._mcap = self._open(self._sink, chunk_size)
                 self._mcap_ref.append(self._mcap)
             except BaseException:
                 self.abort()
@@ -336,6 +328,18 @@ class McapLogWriter:
         except BaseException:
             self.abort()
             raise
+
+    def _open(self, sink: _Sink, chunk_size: int) -> Any:
+        """The MCAP writer on ``sink`` (the Foxglove SDK's): zstd chunks of ``chunk_size``
+        [bytes] uncompressed, every CRC."""
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Zstd, profile=PROFILE, chunk_size=chunk_size,
+            calculate_chunk_crcs=True, calculate_data_section_crc=True,
+            calculate_summary_section_crc=True, calculate_attachment_crcs=True,
+            compression_threads=0,  # in this thread: no thread pool per log
+        )
+        self._context = foxglove.Context()
+        return foxglove.open_mcap(sink, context=self._context, writer_options=options)
 
     # -- channels --------------------------------------------------------------------------
 
