@@ -43,7 +43,7 @@ TYPES = {
 
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    """crank_short (every check passes) compiled once in each profile (through the CLI's --profile)."""
+    """crank_short (every check passes) compiled once in each profile (the CLI's --profile)."""
     folder = tmp_path_factory.mktemp("ros2")
     out = {}
     for profile in ("foxglove", "ros2"):
@@ -242,8 +242,9 @@ def _writer(path: Path) -> Ros2LogWriter:
 
 def _block(n: int) -> dict[str, Any]:
     rows = np.arange(n, dtype=float)[:, None]
+    pair = rows + np.array([0.0, 1.0])
     quaternion = np.tile([0.0, 0.0, 0.0, 1.0], (n, 1, 1))
-    return dict(q=rows + [0, 1], qdot=rows * 2 + [0, 1], qddot=rows * 3 + [0, 1], u=-rows + [0, 1],
+    return dict(q=pair, qdot=pair * 2, qddot=pair * 3, u=-pair,
                 frame_positions=np.zeros((n, 1, 3)) + rows[:, :, None],
                 frame_quaternions=quaternion, s=rows, sdot=rows, sddot=rows,
                 wrench6=np.zeros((n, 6)) + rows, lambda_A=rows, lambda_R=rows, desired=rows,
@@ -287,6 +288,7 @@ def test_write_sample_gives_the_bytes_of_write_block(tmp_path: Path) -> None:
     assert (tmp_path / "block.mcap").read_bytes() == (tmp_path / "sample.mcap").read_bytes()
     ros = decoded(tmp_path / "block.mcap")
     assert [m.position for _, m, _ in ros["/joint_states"][:2]] == [[0.0, 1.0], [1.0, 2.0]]
+    assert ros["/joint_states/acceleration"][1][1].data == [3.0, 6.0]
 
 
 def test_pymcap_doctor_accepts_the_ros2_log(logs: dict[str, Path]) -> None:
