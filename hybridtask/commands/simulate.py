@@ -38,6 +38,7 @@ from hybridtask.commands.compile import (
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import read_topic
 from hybridtask.log.decode import decoder, message_type
+from hybridtask.log.ros2 import log_writer_class
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
 from hybridtask.run.blocks import BLOCK, compile_blocks
@@ -94,6 +95,7 @@ class SimulationOptions:
     scale: Mapping[str, float] = field(default_factory=dict)  # parameter *= factor
     robot_damping_scale: float | None = None  # plant joint damping = nominal × this (1)
     substeps: int | None = None  # RK4 steps per control period (5)
+    log_profile: str = "foxglove"  # the MCAP log's: "foxglove" | "ros2" (hybridtask.log.ros2)
     drift_control: bool = True
     duration: float | None = None  # [s], default the task's
     max_steps: int = MAX_STEPS  # samples × substeps a run may take
@@ -378,11 +380,11 @@ class _Log:
     """The simulation's MCAP log, a block at a time: an observer of the run's blocks."""
 
     def __init__(self, output: Output, plant: ContactSystem, nominal: ContactSystem,
-                 context: CheckContext) -> None:
+                 context: CheckContext, profile: str) -> None:
         self.system = plant
         self.names = tuple(name for c in SIMULATION_CHECKS if c.logged
                            for name in c.names(context))
-        self.writer = open_log(output, plant, self.names, desired_names(nominal))
+        self.writer = open_log(output, plant, self.names, desired_names(nominal), profile)
 
     def add(self, block: PlantBlock) -> None:
         x, st, ref = block.start, block.step, block.reference
@@ -411,6 +413,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     nominal_task = source if isinstance(source, Task) else load_task(source)
     options = resolved_options(options, nominal_task)
     assert options.substeps is not None and options.robot_damping_scale is not None
+    log_writer_class(options.log_profile)  # an unknown profile is refused before the run
     if options.controller not in CONTROLLERS:
         raise TaskFileError(None, f"unknown controller '{options.controller}'. Available "
                             f"controllers: {', '.join(CONTROLLERS)}")
@@ -445,7 +448,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     try:
         observers: list[Observer[PlantBlock]] = [series]
         if target is not None:
-            writer = _Log(target, plant.system, nominal, context)
+            writer = _Log(target, plant.system, nominal, context, options.log_profile)
             observers.append(writer)
         run_blocks(blocks, observers, profiles.samples, progress)
         if writer is not None:
