@@ -293,6 +293,7 @@ def compile_cmd(
                                                "the task's).")] = None,
     force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    start_time: Annotated[str | None, typer.Option("--start-time", help=_START_HELP)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
@@ -306,7 +307,8 @@ def compile_cmd(
     with (_Progress("compiling", enabled=not json_out, samples="compiling samples") as progress,
           build_phases(progress.phase)):
         result = _run(lambda: compile_task(file, out, rate=rate, force=force,
-                                           max_steps=max_steps, progress=progress), json_out)
+                                           max_steps=max_steps, progress=progress,
+                                           start_time=start_time), json_out)
     if json_out:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -364,6 +366,9 @@ def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, flo
 
 _MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may take; a longer "
                    "run is refused before it starts.")
+_START_HELP = ("The log time of t = 0: an ISO 8601 time (UTC without an offset), e.g. "
+               "2024-05-01T12:00:00Z, or now (default: 0, the same input gives the same "
+               "bytes).")
 _FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
                "the run, never a device or folder).")
 
@@ -398,6 +403,7 @@ def simulate(
                                                 "the task; /dev/null: none).")] = None,
     force: Annotated[bool, typer.Option("--force", help=_FORCE_HELP)] = False,
     max_steps: Annotated[int, typer.Option("--max-steps", help=_MAX_STEPS_HELP)] = MAX_STEPS,
+    start_time: Annotated[str | None, typer.Option("--start-time", help=_START_HELP)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
@@ -410,7 +416,7 @@ def simulate(
         controller=controller, torques=torques, set=_assignments(set_ or [], "--set", json_out),
         scale=_assignments(scale or [], "--scale", json_out), robot_damping_scale=damping_scale,
         substeps=substeps, drift_control=not no_drift_control, duration=duration,
-        max_steps=max_steps)
+        max_steps=max_steps, start_time=start_time)
     task = _run(lambda: load_task(file), json_out)
     folder = output if output is not None else file.parent / f"{file.stem}-simulation"
     inputs = (*task.input_files, *(() if torques is None else (torques,)))

@@ -44,6 +44,8 @@ DATA = Path(__file__).resolve().parent / "data" / "compile_cli"
 BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
           "/task/desired", "/checks")
+#: The topics of one message at t = 0.
+ONCE_TOPICS = ("/tf_static", "/robot_description", "/environment/description")
 #: Tolerances relaxed for the 250 Hz copies of the built-in tasks (see the module docstring).
 RELAXED_AT_250_HZ = {"s_tracking_rad": 1e-4, "s_tracking_m": 1e-4,
                      "energy_balance_robot": 1e-5, "energy_balance_environment": 1e-5}
@@ -530,7 +532,8 @@ def test_inspect_json(short_log: Path) -> None:
     summary = json.loads(result.stdout)
     assert summary["samples"] == 1001 and summary["passed"] is True
     assert summary["duration"] == pytest.approx(1.0, abs=1e-12)
-    assert {t: v["messages"] for t, v in summary["topics"].items()} == dict.fromkeys(TOPICS, 1001)
+    assert {t: v["messages"] for t, v in summary["topics"].items()} == {
+        **dict.fromkeys(TOPICS, 1001), **dict.fromkeys(ONCE_TOPICS, 1)}
     assert summary["topics"]["/tf"]["schema"] == "foxglove.FrameTransforms"
     assert summary["attachments"]["crank_short.yaml"]["size"] == (
         (DATA / "crank_short.yaml").stat().st_size)

@@ -12,16 +12,19 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import yaml
 from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
+from hybridtask.log.start import start_time_ns
 from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output, raise_if_interrupted
@@ -54,6 +57,8 @@ __all__ = [
     "compile_task",
     "desired_names",
     "desired_values",
+    "environment_description",
+    "frame_poses",
     "frames_of",
     "open_log",
     "plan_log",
@@ -144,8 +149,9 @@ class _CompileRun:
     """What compile accumulates over the samples: checks, peaks, energy, the log."""
 
     def __init__(self, system: ContactSystem, profiles: TaskProfiles, tracker: CheckTracker,
-                 output: Output | None) -> None:
+                 output: Output | None, start_ns: int) -> None:
         self.system, self.profiles, self.tracker, self.output = system, profiles, tracker, output
+        self.start_ns = start_ns
         n = system.robot.n
         self.peak, self.peak_t = np.zeros(n), np.zeros(n)
         self.energy: _EnergyAccount | None = None
@@ -163,7 +169,7 @@ class _CompileRun:
             self.energy = _EnergyAccount(system, block.state(0))
         if self.writer is None and self.output is not None:
             self.writer = open_log(self.output, system, tuple(block.checks),
-                                   desired_names(system))
+                                   desired_names(system), start_ns=self.start_ns)
         u = np.abs(block.u)
         rows = np.argmax(u, axis=0)
         peaks = u[rows, np.arange(u.shape[1])]
@@ -201,15 +207,19 @@ class _CompileRun:
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, objective: str | None = None,
                  force: bool = False, max_steps: int = MAX_STEPS,
-                 progress: Progress | None = None) -> CompileResult:
+                 progress: Progress | None = None,
+                 start_time: str | int | None = None) -> CompileResult:
     """Compile a task file into torques; write the MCAP log to ``output`` if given.
 
     ``output`` may replace only a regular file that is none of the task's inputs and that
     hybridtask wrote (any regular file that is no input with ``force``); ``/dev/null``
     writes nothing (see :mod:`hybridtask.outputs`). A run of more than ``max_steps``
-    samples is refused before it starts.
+    samples is refused before it starts. ``start_time``: the log time of t = 0, ISO 8601,
+    ``now`` or ns since the Unix epoch (default 0: the same input gives the same bytes;
+    :func:`~hybridtask.log.start.start_time_ns`).
     """
     start = time.perf_counter()
+    start_ns = start_time_ns(start_time)
     task = source if isinstance(source, Task) else load_task(Path(source))
     system = build_system(task)
     robot = system.robot
@@ -217,7 +227,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)
     tolerances = task_tolerances(task.checks)
     target = None if output is None else plan_log(output, task.input_files, force)
-    run = _CompileRun(system, profiles, CheckTracker(tolerances), target)
+    run = _CompileRun(system, profiles, CheckTracker(tolerances), target, start_ns)
     init = system.require_initial_state()
     ratio = damping_sample_ratio(robot.mass_matrix(init.q), system, profiles.rate)
     run.tracker.update("damping_sample_ratio", ratio, 0.0, DAMPING_HINT if ratio > tolerances[
@@ -261,16 +271,34 @@ def _sha256(text: str) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+ENVIRONMENT_FRAME = "environment/contact"
+
+
+def environment_description(task: Task) -> str:
+    """The ``/environment/description`` text: JSON of the task file's ``environment`` section
+    (as written), its coordinates and the frame of Γ(s) on /tf."""
+    section = (yaml.safe_load(task.source) or {}).get("environment", {})
+    return json.dumps({"task": task.name, "frame": ENVIRONMENT_FRAME, "parent_frame": "world",
+                       "environment": section}, default=str, separators=(",", ":"))
+
+
 def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...],
-             desired_names: tuple[str, ...]) -> McapLogWriter:
-    """The MCAP writer for a system (§11 layout), the task file and URDF attached."""
+             desired_names: tuple[str, ...], *, start_ns: int = 0) -> McapLogWriter:
+    """The MCAP writer for a system (§11 layout): /tf the URDF's tree and Γ(s), /tf_static,
+    /robot_description and /environment/description; the task file and URDF attached."""
     task, env_model, robot = system.task, system.environment, system.robot
+    tree = robot.frame_tree
+    moving = (*tree.moving, (ENVIRONMENT_FRAME, "world"))
     writer = McapLogWriter(
         output.path, guard=output.check, joint_names=robot.joint_names,
         coordinate_names=env_model.names,
         active_names=env_model.active_names, reaction_names=env_model.reaction_names,
         check_names=check_names, desired_names=desired_names,
-        frame_names=(*robot.link_names, "environment_contact"),
+        frame_names=[child for child, _ in moving], frame_parents=[p for _, p in moving],
+        static_frames=[(f.parent, f.child, f.translation, f.rotation) for f in tree.fixed],
+        descriptions=[("/robot_description", robot.urdf_text),
+                      ("/environment/description", environment_description(task))],
+        start_ns=start_ns,
         attachments=[(task.path.name, "application/yaml", task.source.encode()),
                      (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
     return writer.__enter__()
@@ -312,26 +340,29 @@ def desired_values(system: ContactSystem, ref: ReferenceSample, lambda_A: Array
 
 def frame_poses(system: ContactSystem, q: Array, env_position: Array, env_rotation: Array
                 ) -> tuple[Array, Array]:
-    """The /tf poses in ``world`` of every robot link, C and Γ(s) (``environment_contact``)
-    at N samples: positions (N, L + 1, 3) [m], quaternions (N, L + 1, 4) x, y, z, w."""
-    positions, quaternions = system.robot.link_poses_block(q)
+    """The /tf poses at N samples: the child link in the parent link of every moving joint
+    (``robot.frame_tree.moving``), then Γ(s) in ``world`` (``environment/contact``):
+    positions (N, K + 1, 3) [m], quaternions (N, K + 1, 4) x, y, z, w."""
+    positions, quaternions = system.robot.joint_transforms_block(q)
     return (np.concatenate((positions, env_position[:, None]), axis=1),
             np.concatenate((quaternions, se3.quaternions(env_rotation)[:, None]), axis=1))
 
 
 def frames_of(system: ContactSystem, x: State) -> dict[str, tuple[list[float], list[float], str]]:
-    """:func:`frame_poses` at one state, by frame name (for ``write_sample``)."""
+    """:func:`frame_poses` at one state, child frame -> (position, quaternion, parent) (for
+    ``write_sample``)."""
     env = system.environment_pose(x.s)
     positions, quaternions = frame_poses(system, x.q[None], env.translation[None],
                                          env.rotation[None])
-    names = (*system.robot.link_names, "environment_contact")
-    return {name: (p.tolist(), quat.tolist(), "world")
-            for name, p, quat in zip(names, positions[0], quaternions[0], strict=True)}
+    moving = (*system.robot.frame_tree.moving, (ENVIRONMENT_FRAME, "world"))
+    return {child: (p.tolist(), quat.tolist(), parent)
+            for (child, parent), p, quat in zip(moving, positions[0], quaternions[0],
+                                                strict=True)}
 
 
 def _write(writer: McapLogWriter, system: ContactSystem, block: CompiledBlock) -> None:
     """A block of samples on every topic: the state, the torques, what they cause, the
-    desired values, the checks; /tf: every link, C and Γ(s) (``environment_contact``)."""
+    desired values, the checks; /tf: the moving joints and Γ(s) (:func:`frame_poses`)."""
     x, st, c, ref = block.start, block.step, block.control, block.reference
     positions, quaternions = frame_poses(system, x["q"], c["env_position"], c["env_rotation"])
     d = block.lambda_profile.shape[1]

@@ -33,6 +33,7 @@ from hybridtask.commands.compile import (
 from hybridtask.control.torque_qp import TorqueQP
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import McapLogWriter, read_log
+from hybridtask.log.start import start_time_ns
 from hybridtask.model.coupled_kernels import CoupledKernels, ForwardDynamics
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, raise_if_interrupted
@@ -84,6 +85,7 @@ class SimulationOptions:
     drift_control: bool = True
     duration: float | None = None  # [s], default the task's
     max_steps: int = MAX_STEPS  # samples × substeps a run may take
+    start_time: str | int | None = None  # log time of t = 0 (hybridtask.log.start), default 0
 
 
 @dataclass
@@ -320,8 +322,9 @@ class _Record:
             "energy", "energy_residual")
 
     def __init__(self, plant: _Plant, nominal: ContactSystem, profiles: TaskProfiles,
-                 tracker: CheckTracker, log: Output | None) -> None:
+                 tracker: CheckTracker, log: Output | None, start_ns: int = 0) -> None:
         self.plant, self.nominal, self.tracker, self.log = plant, nominal, tracker, log
+        self.start_ns = start_ns
         env = plant.system.environment
         self.rows: dict[str, list[Array]] = {key: [] for key in self.KEYS}
         self.motion_driven = np.concatenate((np.ones(env.k, dtype=bool), profiles.motion_mask))
@@ -372,7 +375,8 @@ class _Record:
             checks = {k: v for k, v in checks.items() if k != "velocity_residual"}
             desired = desired_values(self.nominal, ref, ref.lambda_A)
             if self.writer is None:
-                self.writer = open_log(self.log, system, tuple(checks), tuple(desired))
+                self.writer = open_log(self.log, system, tuple(checks), tuple(desired),
+                                       start_ns=self.start_ns)
             self.writer.write_sample(
                 ref.t, q=x.q, qdot=x.qdot, qddot=fd.qddot, u=u, frames=frames_of(system, x),
                 s=x.s, sdot=x.sdot, sddot=fd.sddot, wrench6=fd.F, lambda_A=fd.lambda_A,
@@ -407,6 +411,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     write unless ``force``; ``/dev/null`` writes nothing.
     """
     start = time.perf_counter()
+    start_ns = start_time_ns(options.start_time)
     nominal_task = source if isinstance(source, Task) else load_task(Path(source))
     options = resolved_options(options, nominal_task)
     assert options.substeps is not None and options.robot_damping_scale is not None
@@ -428,7 +433,7 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
     tracker = CheckTracker(task_tolerances(nominal_task.checks))
     inputs = (*nominal_task.input_files, *(() if options.torques is None else (options.torques,)))
     target = None if log is None else plan_log(log, inputs, force)
-    record = _Record(plant, nominal, profiles, tracker, target)
+    record = _Record(plant, nominal, profiles, tracker, target, start_ns)
     h = 1.0 / profiles.rate
     x, coupling, velocity = plant.x0, 0.0, None
     lam_meas = np.zeros(6 - plant.system.environment.k)

@@ -364,7 +364,9 @@ def log_arrays(
     is an object or a list is flattened in order (``wrench`` on ``/contact/wrench`` is
     (N, 6): force xyz then torque xyz; ``s`` on ``/environment/state`` is (N, e)). A field
     that is one number gives an (N,) array. ``log_time`` gives the (N,) log times [ns] and
-    ``t`` the times [s].
+    ``t`` the times [s] from the log's first message (the task's t, whatever the log's start
+    time, ``--start-time``). Field names are ``[A-Za-z0-9_]+`` (a check ``constraint.pushing``
+    is ``values.constraint_pushing``: :func:`~hybridtask.log.schemas.field_name`).
     """
     contents = path if isinstance(path, LogContents) else read_log(path)
     split = {f: f.split(".") for f in fields}
@@ -374,13 +376,13 @@ def log_arrays(
             if f == "log_time":
                 rows[f].append(log_time)
             elif f == "t":
-                rows[f].append(log_time / _NS)
+                rows[f].append((log_time - contents.start_time) / _NS)
             else:
                 try:
                     value = _get(msg, split[f])
                 except (KeyError, TypeError):
                     raise UnknownNameError(
-                        None, f"field of {topic}", f, _field_names(msg)
+                        None, f"{topic} field", f, _field_names(msg)
                     ) from None
                 rows[f].append(value if isinstance(value, int | float) else _leaves(value))
     out: dict[str, np.ndarray] = {}

@@ -10,15 +10,24 @@ Field names: Foxglove's message paths (and protobuf) take ``[A-Za-z0-9_]+`` fiel
 name is mapped by :func:`field_name`: every other character becomes ``_``, and a leading digit
 gets a ``_`` in front (``constraint.pushing`` -> ``constraint_pushing``, ``2nd`` -> ``_2nd``).
 Two names that map to the same field name are refused.
+
+Once at the start: ``/tf_static`` (``foxglove.FrameTransforms``, built here by
+:func:`static_frames_message`) and the descriptions, JSON ``{"data": text}`` messages of the
+schema :data:`STRING_SCHEMA` (as ROS's ``std_msgs/String``, what Foxglove's URDF layer reads
+on ``/robot_description``).
 """
 
 from __future__ import annotations
 
+import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
+from foxglove_schemas_protobuf.FrameTransform_pb2 import FrameTransform
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
 from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
 from google.protobuf import descriptor_pb2, descriptor_pool
 from google.protobuf.descriptor import Descriptor, FileDescriptor
@@ -27,14 +36,26 @@ from google.protobuf.timestamp_pb2 import Timestamp
 __all__ = [
     "FRAME_TRANSFORMS",
     "JOINT_STATES",
+    "STRING_JSONSCHEMA",
+    "STRING_SCHEMA",
+    "TF_STATIC",
     "OwnSchemas",
     "field_name",
     "field_names",
     "file_descriptor_set",
+    "static_frames_message",
 ]
 
 JOINT_STATES: Descriptor = JointStates.DESCRIPTOR
 FRAME_TRANSFORMS: Descriptor = FrameTransforms.DESCRIPTOR
+
+TF_STATIC = "/tf_static"
+STRING_SCHEMA = "std_msgs/String"
+STRING_JSONSCHEMA: dict[str, Any] = {
+    "title": STRING_SCHEMA, "type": "object",
+    "properties": {"data": {"type": "string"}}, "required": ["data"],
+}
+_NS = 1_000_000_000
 
 _NOT_FIELD_CHAR = re.compile(r"[^A-Za-z0-9_]")
 _TIMESTAMP = Timestamp.DESCRIPTOR.full_name
@@ -154,3 +175,23 @@ class OwnSchemas:
     def __getitem__(self, schema_name: str) -> Descriptor:
         """The message type of a schema name, e.g. ``hybridtask.Checks``."""
         return self._pool.FindMessageTypeByName(schema_name)
+
+
+def static_frames_message(frames: Sequence[tuple[str, str, Sequence[float], Sequence[float]]]
+                          ) -> Callable[[int], bytes]:
+    """The ``/tf_static`` message of ``(parent, child, translation xyz [m], rotation xyzw)``
+    transforms, as a function of its time [ns]; a NaN or inf is a ``ValueError``."""
+    for _, child, xyz, xyzw in frames:
+        if len(xyz) != 3 or len(xyzw) != 4 or not all(map(math.isfinite, (*xyz, *xyzw))):
+            raise ValueError(f"static_frames[{child}]: expected 3 and 4 finite numbers, got "
+                             f"{list(xyz)} and {list(xyzw)}")
+
+    def message(ns: int) -> bytes:
+        stamp = Timestamp(seconds=ns // _NS, nanos=ns % _NS)
+        return FrameTransforms(transforms=[FrameTransform(
+            timestamp=stamp, parent_frame_id=parent, child_frame_id=child,
+            translation=Vector3(x=xyz[0], y=xyz[1], z=xyz[2]),
+            rotation=Quaternion(x=xyzw[0], y=xyzw[1], z=xyzw[2], w=xyzw[3]))
+            for parent, child, xyz, xyzw in frames]).SerializeToString(deterministic=True)
+
+    return message

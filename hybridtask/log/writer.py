@@ -29,7 +29,16 @@ from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from hybridtask import __version__ as hybridtask_version
 from hybridtask.errors import NumericalError, TaskFileError
 from hybridtask.inputs import reason_of
-from hybridtask.log.schemas import OwnSchemas, field_names, file_descriptor_set
+from hybridtask.log.schemas import (
+    FRAME_TRANSFORMS,
+    STRING_JSONSCHEMA,
+    STRING_SCHEMA,
+    TF_STATIC,
+    OwnSchemas,
+    field_names,
+    file_descriptor_set,
+    static_frames_message,
+)
 from hybridtask.log.topics import TOPICS, Block, Names, Topic
 from hybridtask.log.wire import Packer, timestamps
 from hybridtask.outputs import file_mode, fsync_dir, signals_deferred, temporary_beside
@@ -260,6 +269,12 @@ class McapLogWriter:
         frame_names: the child frames of ``/tf`` written by :meth:`write_block`, in the order
             of its frame arrays (``None``: :meth:`write_block` cannot be used).
         frame_parents: their parent frames (``None``: ``world`` for every frame).
+        static_frames: ``(parent, child, translation xyz [m], rotation xyzw)`` of the constant
+            transforms, one ``/tf_static`` message at the start.
+        descriptions: ``(topic, text)`` written once at the start as the JSON ``{"data":
+            text}`` (``/robot_description``: the URDF, for Foxglove's URDF layer).
+        start_ns: the log time of t = 0 [ns since the Unix epoch]; 0 (the default) keeps the
+            file's bytes a function of the samples alone.
         attachments: ``(name, media_type, data)`` written at close (task file, URDF).
         library: who wrote the log, the ``library`` key of the ``hybridtask.summary``
             metadata (default :func:`default_library`).
@@ -280,6 +295,9 @@ class McapLogWriter:
         desired_names: Sequence[str] | None = None,
         frame_names: Sequence[str] | None = None,
         frame_parents: Sequence[str] | None = None,
+        static_frames: Sequence[tuple[str, str, Sequence[float], Sequence[float]]] = (),
+        descriptions: Sequence[tuple[str, str]] = (),
+        start_ns: int = 0,
         attachments: Sequence[tuple[str, str, bytes]] = (),
         library: str | None = None,
         chunk_size: int = 1024 * 1024,
@@ -293,6 +311,11 @@ class McapLogWriter:
         self._checks = _names(check_names, "check_names")
         self._desired = None if desired_names is None else _names(desired_names, "desired_names")
         self._frames = _frame_pairs(frame_names, frame_parents)
+        self._static = static_frames_message(static_frames) if static_frames else None
+        self._descriptions = [(str(topic), str(text)) for topic, text in descriptions]
+        if not 0 <= start_ns < 1 << 62:
+            raise ValueError(f"start_ns: expected 0 <= start_ns < 2**62, got {start_ns}")
+        self._start_ns = int(start_ns)
         self._attachments = [(str(n), str(m), bytes(d)) for n, m, d in attachments]
         self._library = default_library() if library is None else library
         self._last_ns = -1  # the log time of the last sample accepted [ns]
@@ -362,6 +385,27 @@ class McapLogWriter:
             self._channels.append((topic, channel.base.log))
             self._messages.append(message)
         self._names = names
+        self._write_once()
+
+    def _write_once(self) -> None:
+        """The messages of the start: ``/tf_static`` and the descriptions (JSON)."""
+        start = self._start_ns
+        once: list[tuple[foxglove.Channel, bytes]] = []
+        if self._static is not None:
+            message = self._static(start)
+            schema = foxglove.Schema(name=FRAME_TRANSFORMS.full_name, encoding="protobuf",
+                                     data=file_descriptor_set(FRAME_TRANSFORMS))
+            once.append((foxglove.Channel(TF_STATIC, schema=schema, message_encoding="protobuf",
+                                          context=self._context), message))
+        for topic, text in self._descriptions:
+            schema = foxglove.Schema(name=STRING_SCHEMA, encoding="jsonschema",
+                                     data=json.dumps(STRING_JSONSCHEMA).encode())
+            data = json.dumps({"data": text}, separators=(",", ":")).encode()
+            once.append((foxglove.Channel(topic, schema=schema, message_encoding="json",
+                                          context=self._context), data))
+        with signals_deferred():  # the SDK writes through Python callbacks (see _log)
+            for channel, data in once:
+                channel.base.log(data, start)
 
     def _layouts(self, block: Block, stamp_size: int) -> Packer:
         """The messages of all topics for this block's layout, compiled."""
@@ -531,7 +575,7 @@ class McapLogWriter:
                     f"sample time t={x} s is negative or before the previous sample "
                     f"({last / _NS} s)"
                 )
-            if ns >= 1 << 63:
+            if ns >= (1 << 63) - self._start_ns:
                 return out, ValueError(f"sample time t={x} s is too late for an MCAP log")
             out.append(ns)
             last = ns
@@ -587,7 +631,7 @@ class McapLogWriter:
         each), then log them in order: sample after sample, topic after topic."""
         topics = len(self._channels)
         messages: list[bytes] = []
-        for rows, stamps in timestamps(ns):  # runs of samples, in order
+        for rows, stamps in timestamps(ns + self._start_ns):  # runs of samples, in order
             packer = self._packer(block, stamps.shape[1])
             data = packer.pack(stamps, doubles[rows])
             # a row's messages follow each other: where each one starts, in order
@@ -595,7 +639,7 @@ class McapLogWriter:
             ends.append(len(data))
             messages += map(data.__getitem__, map(slice, ends, itertools.islice(ends, 1, None)))
         logs = [log for _, log in self._channels] * len(ns)
-        times = np.repeat(ns, topics).tolist()
+        times = np.repeat(ns + self._start_ns, topics).tolist()
         try:
             with signals_deferred():  # the SDK calls back into Python (the file's write):
                 # an interrupt there would break its writer

@@ -28,6 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from hybridtask.errors import Location, RobotModelError, UnknownNameError
 from hybridtask.inputs import read_input
 from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.frame_tree import FrameTree, frame_tree
 from hybridtask.model.inverse_kinematics import (
     IKReport,
     IKResult,
@@ -37,7 +38,11 @@ from hybridtask.model.inverse_kinematics import (
     pose_error,
 )
 from hybridtask.model.locked import lock_joints
-from hybridtask.model.robot_terms import compiled_function, placed_poses_function
+from hybridtask.model.robot_terms import (
+    compiled_function,
+    joint_transforms_function,
+    placed_poses_function,
+)
 from hybridtask.taskfile.expressions import evaluate_constant
 from hybridtask.taskfile.spec import RobotSpec, Transform
 
@@ -277,6 +282,8 @@ class RobotModel:
         "_poses",
         "_seed",
         "_tool",
+        "_transforms",
+        "_tree",
         "_unplaced",
         "_upper",
         "_upper_mask",
@@ -299,8 +306,10 @@ class RobotModel:
     _n: int
     _parent_frame_id: int
     _placement: NDArray[np.float64]
-    _pose_blocks: dict[int, BufferedFunction]
+    _pose_blocks: dict[tuple[str, int], BufferedFunction]
     _poses: ca.Function | None
+    _transforms: ca.Function | None
+    _tree: FrameTree
     _seed: NDArray[np.float64]
     _tool: pin.SE3
     _upper: NDArray[np.float64]
@@ -563,6 +572,8 @@ class RobotModel:
         self._links = tuple((f.name, i) for i, f in enumerate(model.frames)
                             if f.type == pin.FrameType.BODY or i == frame_id)  # C last
         self._poses = None
+        self._transforms = None
+        self._tree = frame_tree(model, text, frame, frame_id)
         self._pose_blocks = {}
         self._upper_mask = np.triu(np.ones((n, n), dtype=bool))
         return self
@@ -606,6 +617,12 @@ class RobotModel:
     def link_names(self) -> tuple[str, ...]:
         """Names of the links of :meth:`link_poses_block`, in its order: every body, then C."""
         return tuple(name for name, _ in self._links)
+
+    @property
+    def frame_tree(self) -> FrameTree:
+        """The URDF's tree of links for /tf and /tf_static (:mod:`hybridtask.model.frame_tree`):
+        its moving joints are those of :meth:`joint_transforms_block`."""
+        return self._tree
 
     @property
     def lower(self) -> NDArray[np.float64]:
@@ -763,29 +780,54 @@ class RobotModel:
         N, L = len(q), len(self._links)
         if not N:
             return np.zeros((0, L, 3)), np.zeros((0, L, 4))
-        out = self._pose_block(N)(q.T, self._placement)
+        out = self._pose_block("link_poses", N)(q.T, self._placement)
         return out[:3 * L * N].reshape(N, L, 3), out[3 * L * N:].reshape(N, L, 4)
+
+    def joint_transforms_block(self, q: ArrayLike
+                               ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Positions (N, K, 3) [m] and quaternions (N, K, 4) x, y, z, w of the child link in
+        the parent link of the K moving joints (``frame_tree.moving``) at each row of q (N, n)
+        [rad, m]: one call of compiled code for the block
+        (:func:`~hybridtask.model.robot_terms.joint_transforms_function` mapped over N)."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self._n:
+            raise ValueError(f"q must have shape (N, {self._n}), got {q.shape}")
+        N, K = len(q), len(self._tree.moving)
+        if not N:
+            return np.zeros((0, K, 3)), np.zeros((0, K, 4))
+        out = self._pose_block("joint_transforms", N)(q.T)
+        return out[:3 * K * N].reshape(N, K, 3), out[3 * K * N:].reshape(N, K, 4)
 
     # Blocks of so many sizes are kept (a run uses one or two: its block and the last one).
     _POSE_BLOCK_SIZES = 4
 
-    def _pose_block(self, N: int) -> BufferedFunction:
-        """(q (n×N) column-major, placement) → (positions 3×L·N, quaternions 4×L·N), the
-        library compiled (or found in the cache) at the first call."""
-        block = self._pose_blocks.get(N)
+    def _pose_block(self, kind: str, N: int) -> BufferedFunction:
+        """The poses ``kind`` ("link_poses": (q (n×N) column-major, placement) → (positions
+        3×L·N, quaternions 4×L·N); "joint_transforms": q → the same of the K moving joints)
+        at N samples, the library compiled (or found in the cache) at the first call."""
+        block = self._pose_blocks.get((kind, N))
         if block is not None:
             return block
-        if self._poses is None:
-            self._poses = compiled_function(placed_poses_function(
-                self._unplaced, [i for _, i in self._links[:-1]], self._parent_frame_id))
-        n, x = self._n, ca.MX.sym("x", self._n * N + self._placement.size)
-        mapped = self._poses.map("link_poses_block", "serial", N, [1], [])  # placement shared
-        position, quaternion = mapped(ca.reshape(x[:n * N], n, N), x[n * N:])
-        block = BufferedFunction(ca.Function("link_poses_block", [x], [ca.vertcat(
+        n, placement = self._n, self._placement.size
+        if kind == "link_poses":
+            if self._poses is None:
+                self._poses = compiled_function(placed_poses_function(
+                    self._unplaced, [i for _, i in self._links[:-1]], self._parent_frame_id))
+            x = ca.MX.sym("x", n * N + placement)
+            mapped = self._poses.map(f"{kind}_block", "serial", N, [1], [])  # placement shared
+            position, quaternion = mapped(ca.reshape(x[:n * N], n, N), x[n * N:])
+        else:
+            if self._transforms is None:
+                self._transforms = compiled_function(joint_transforms_function(
+                    self._unplaced, self._tree.edges))
+            x = ca.MX.sym("x", n * N)
+            position, quaternion = self._transforms.map(f"{kind}_block", "serial", N, [], [])(
+                ca.reshape(x, n, N))
+        block = BufferedFunction(ca.Function(f"{kind}_block", [x], [ca.vertcat(
             ca.vec(position), ca.vec(quaternion))]))
         if len(self._pose_blocks) >= self._POSE_BLOCK_SIZES:
             del self._pose_blocks[next(iter(self._pose_blocks))]
-        self._pose_blocks[N] = block
+        self._pose_blocks[kind, N] = block
         return block
 
     def project_to_pose(

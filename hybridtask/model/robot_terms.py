@@ -742,6 +742,35 @@ def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: 
                        ["q", "placement"], ["position", "quaternion"], {"cse": cse})
 
 
+def joint_transforms_function(model: pin.Model, edges: Sequence[tuple[int, int, int]], *,
+                              name: str = "joint_transforms", cse: bool = True) -> ca.Function:
+    """q [rad, m] → (position 3×K [m], quaternion 4×K (x, y, z, w)) of the child link in the
+    parent link of each edge ``(joint id, parent frame id, child frame id)`` of ``model``:
+    f_P⁻¹ · X_j · M_j(q_j) · f_C, the joint's placement X_j and motion M_j between the links'
+    placements f_P, f_C in their joints' frames (the /tf tree,
+    :mod:`hybridtask.model.frame_tree`). The quaternions are those of :func:`quaternion_of`.
+    """
+    q = ca.SX.sym("q", int(model.nq))
+    joints = _joints(model)
+    rotations, positions = [], []
+    for j, parent, child in edges:
+        joint = joints[j - 1]
+        f_P, f_C = model.frames[parent].placement, model.frames[child].placement
+        R_Pt = _columns(_mat3(f_P.rotation, snap=True))  # f_P's rotation transposed
+        A = _matmul(R_Pt, joint.rotation)
+        p = _matvec(R_Pt, _vsub(joint.translation, _vec3(f_P.translation)))
+        qi = q[joint.idx_q]
+        if joint.kind == "R":
+            R = _rotate_by_joint(A, joint, ca.cos(qi), ca.sin(qi))
+        else:
+            R = A
+            p = _vadd(p, _vscale(_matvec(A, joint.axis), qi))
+        rotations.append(_sx_matrix(_matmul(R, _mat3(f_C.rotation, snap=True))))
+        positions.append(_sx_vector(_vadd(_matvec(R, _vec3(f_C.translation)), p)))
+    return ca.Function(name, [q], [ca.horzcat(*positions), quaternion_of(ca.horzcat(*rotations))],
+                       ["q"], ["position", "quaternion"], {"cse": cse})
+
+
 # ----------------------------------------------------------------------------- C code generation
 
 # -O1, not -O2: gcc spends most of its time allocating registers in the long straight-line
