@@ -73,6 +73,7 @@ SCHEMA = ROOT / "schemas" / "summary.schema.json"
 SCALE = {"I_c": 1.2, "m_c": 1.2}  # the perturbed plant of these tests
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
           "/task/desired", "/checks")
+ONCE_TOPICS = ("/tf_static", "/robot_description", "/environment/description")  # at t = 0
 
 # Measured figures, printed at the end of the module (pytest -s) for the record.
 MEASURED: dict[str, object] = {}
@@ -513,8 +514,8 @@ def test_simulation_mcap_reads_back(free_logged) -> None:
     result, log = free_logged
     contents = read_log(log)  # every CRC checked
     assert set(TOPICS) <= set(contents.topics)
-    for topic, count in contents.topics.items():
-        assert count == len(result.t), topic  # one message per control sample
+    for topic, count in contents.topics.items():  # one message per control sample
+        assert count == (1 if topic in ONCE_TOPICS else len(result.t)), topic
     assert contents.start_time == 0
     assert contents.end_time == round(result.t[-1] * 1e9)
     assert contents.summary["task"] == result.task

@@ -1,8 +1,9 @@
 """MCAP output of a task: protobuf messages that Foxglove plots with no plugin.
 
 Every sample writes one message on each topic, with log_time = publish_time = the
-simulated time from the task's start in ns, ``round(t·1e9)`` (the output is reproducible:
-no wall-clock time anywhere in the file). Messages are protobuf (``message_encoding:
+simulated time from the task's start in ns, ``round(t·1e9)``, plus the writer's ``start_ns``
+(``--start-time``; 0 by default: the output is reproducible, no wall-clock time anywhere in
+the file). Messages are protobuf (``message_encoding:
 protobuf``), each channel's schema a ``FileDescriptorSet`` (``encoding: protobuf``); the
 topics, one class each, are in :mod:`hybridtask.log.topics`:
 
@@ -10,7 +11,8 @@ topics, one class each, are in :mod:`hybridtask.log.topics`:
   ``name``, ``position`` q, ``velocity`` q̇, ``acceleration`` q̈, ``effort`` u.
 - ``/tf`` (Foxglove's ``foxglove.FrameTransforms``): ``transforms[]`` with ``timestamp``
   (= log time), ``parent_frame_id``, ``child_frame_id``, ``translation {x,y,z}``,
-  ``rotation {x,y,z,w}``.
+  ``rotation {x,y,z,w}``: the URDF's moving joints, parent link → child link, and Γ(s)
+  (docs/model.md#frames-in-the-log).
 - ``/environment/state`` (``hybridtask.EnvironmentState``): ``timestamp``; ``s``, ``s_dot``,
   ``s_ddot``, each coordinate name -> value.
 - ``/contact/wrench`` (``hybridtask.ContactWrench``): ``timestamp``, ``frame_id`` "world",
@@ -24,6 +26,10 @@ topics, one class each, are in :mod:`hybridtask.log.topics`:
 Names become field names by :func:`hybridtask.log.schemas.field_name` (``[A-Za-z0-9_]`` kept,
 anything else ``_``: check ``constraint.pushing`` is the field ``values.constraint_pushing``).
 The reader gives a timestamp as ``{sec, nsec}``.
+
+Once at the start: ``/tf_static`` (``foxglove.FrameTransforms``: ``world`` → the root link,
+the fixed and locked joints, C), ``/robot_description`` (the URDF) and
+``/environment/description`` (JSON ``{"data": text}``, schema ``std_msgs/String``).
 
 At the end: the metadata record ``hybridtask.summary`` (key ``summary``: the whole summary as
 JSON; ``library``: hybridtask's and the Foxglove SDK's versions; keys ``passed`` and

@@ -11,6 +11,7 @@ tool offset).
 
 from __future__ import annotations
 
+import contextlib
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 
@@ -44,9 +45,25 @@ class FrameTree:
     edges: tuple[tuple[int, int, int], ...]
 
 
+def _root(text: str) -> ElementTree.Element:
+    """The root element of the text; what follows it is ignored, as the URDF parser does."""
+    parser = ElementTree.XMLPullParser(events=("start", "end"))
+    root, done = None, False
+    with contextlib.suppress(ElementTree.ParseError):
+        parser.feed(text.lstrip())
+        parser.close()
+    with contextlib.suppress(ElementTree.ParseError):
+        for event, element in parser.read_events():
+            root = element if root is None else root
+            done = done or (event == "end" and element is root)
+    if root is None or not done:
+        raise ValueError("the URDF is not well-formed XML")
+    return root
+
+
 def urdf_joints(text: str) -> list[tuple[str, str, str]]:
     """``(joint, parent link, child link)`` of every joint of the URDF text, in its order."""
-    root = ElementTree.fromstring(text.lstrip())
+    root = _root(text)
     out = []
     for joint in root.findall("joint"):
         parent, child = joint.find("parent"), joint.find("child")

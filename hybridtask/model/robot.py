@@ -573,7 +573,11 @@ class RobotModel:
                             if f.type == pin.FrameType.BODY or i == frame_id)  # C last
         self._poses = None
         self._transforms = None
-        self._tree = frame_tree(model, text, frame, frame_id)
+        try:
+            self._tree = frame_tree(model, text, frame, frame_id)
+        except ValueError as e:  # text Pinocchio reads but XML cannot: not even its root
+            raise RobotModelError(where("urdf"), f"URDF file {path}: {e}; its joints (for "
+                                  "/tf) cannot be read") from e
         self._pose_blocks = {}
         self._upper_mask = np.triu(np.ones((n, n), dtype=bool))
         return self
