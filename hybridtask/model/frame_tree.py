@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 import pinocchio as pin
@@ -47,13 +48,16 @@ class FrameTree:
 
 def _root(text: str) -> ElementTree.Element:
     """The root element of the text; what follows it is ignored, as the URDF parser does."""
-    parser = ElementTree.XMLPullParser(events=("start", "end"))
-    root, done = None, False
+    parser: ElementTree.XMLPullParser[ElementTree.Element] = ElementTree.XMLPullParser(
+        events=("start", "end"))
+    root: ElementTree.Element | None = None
+    done = False
     with contextlib.suppress(ElementTree.ParseError):
         parser.feed(text.lstrip())
         parser.close()
     with contextlib.suppress(ElementTree.ParseError):
-        for event, element in parser.read_events():
+        for item in parser.read_events():  # (event, element) for these events
+            event, element = cast(tuple[str, ElementTree.Element], item)
             root = element if root is None else root
             done = done or (event == "end" and element is root)
     if root is None or not done:
