@@ -230,6 +230,9 @@ _MAX_STEPS_HELP = ("The most integration steps (samples × substeps) a run may t
                    "run is refused before it starts.")
 _PROFILE_HELP = ("The MCAP log's profile: foxglove (protobuf, Foxglove's schemas) or ros2 "
                  "(CDR, standard ROS 2 messages, for ros2 bag play).")
+_START_HELP = ("The log time of t = 0: an ISO 8601 time (UTC without an offset), e.g. "
+               "2024-05-01T12:00:00Z, or now (default: 0, the same input gives the same "
+               "bytes).")
 _FORCE_HELP = ("Replace an existing output that hybridtask did not write (never an input of "
                "the run, never a device or folder).")
 
@@ -331,6 +334,8 @@ def compile_cmd(
     max_steps: MaxSteps = MAX_STEPS,
     profile: Annotated[str, typer.Option("--profile", metavar="foxglove|ros2",
                                          help=_PROFILE_HELP)] = "foxglove",
+    start_time: Annotated[str | None, typer.Option("--start-time", metavar="ISO8601|now",
+                                                   help=_START_HELP)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
@@ -345,7 +350,7 @@ def compile_cmd(
           build_phases(progress.phase)):
         result = _run(lambda: compile_task(file, out, rate=rate, force=force,
                                            max_steps=max_steps, progress=progress,
-                                           log_profile=profile), json_out)
+                                           log_profile=profile, start_time=start_time), json_out)
     if json_out:
         print(json.dumps(result.to_dict(), indent=2, allow_nan=False))
     else:
@@ -483,6 +488,8 @@ def simulate(
     max_steps: MaxSteps = MAX_STEPS,
     profile: Annotated[str, typer.Option("--profile", metavar="foxglove|ros2",
                                          help=_PROFILE_HELP)] = "foxglove",
+    start_time: Annotated[str | None, typer.Option("--start-time", metavar="ISO8601|now",
+                                                   help=_START_HELP)] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
@@ -496,7 +503,7 @@ def simulate(
         set=_assignments(set_ or [], "--set", json_out),
         scale=_assignments(scale or [], "--scale", json_out), robot_damping_scale=damping_scale,
         substeps=substeps, drift_control=not no_drift_control, duration=duration,
-        max_steps=max_steps, log_profile=profile)
+        max_steps=max_steps, log_profile=profile, start_time=start_time)
     task = _run(lambda: load_task(file), json_out)
     folder = output if output is not None else file.parent / f"{file.stem}-simulation"
     inputs = (*task.input_files, *(() if torques is None else (torques,)))

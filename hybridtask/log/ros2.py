@@ -266,9 +266,18 @@ class Ros2LogWriter(McapLogWriter):
             if bad:
                 raise ValueError(f"{what}: the ros2 profile's array labels separate names by "
                                  f"commas; these have one: {bad}")
+        start = self._start_ns
         if self._robot_description is not None:
             self._mcap.channel("/robot_description", _STRING)(
-                bytes(CdrLayout(_STRING).string(self._robot_description).data), 0)
+                bytes(CdrLayout(_STRING).string(self._robot_description).data), start)
+        if self._static_frames:  # the constant transforms, once, as /tf's TFMessage
+            static = Block.static(tuple((child, parent) for parent, child, *_ in
+                                        self._static_frames),
+                                  np.array([[*xyz, *xyzw] for *_, xyz, xyzw in
+                                            self._static_frames], dtype=float).reshape(1, -1))
+            packer = CdrPacker([TFMessageTopic().cdr(Names((), (), (), (), (), ()), static)])
+            data = packer.pack(stamps(np.array([start], dtype=np.int64)), static.poses)
+            self._mcap.channel("/tf_static", TFMessageTopic.schema)(bytes(data), start)
         self._channels = [(topic, self._mcap.channel(topic.topic, topic.schema))
                           for topic in ROS2_TOPICS]
         self._names = names
@@ -282,6 +291,7 @@ class Ros2LogWriter(McapLogWriter):
     def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
         """Pack the messages of the samples at times ``ns`` [ns], then log them in order:
         sample after sample, topic after topic."""
+        ns = ns + self._start_ns
         packer = self._packer(block, _STAMP)
         data = packer.pack(stamps(ns), doubles)
         ends = (np.arange(0, len(data), packer.size)[:, None] + packer.starts).ravel().tolist()

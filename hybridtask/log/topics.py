@@ -67,6 +67,13 @@ class Block:
     desired: np.ndarray
     checks: np.ndarray
 
+    @classmethod
+    def static(cls, frames: tuple[tuple[str, str], ...], poses: np.ndarray) -> Block:
+        """One sample of only transforms (``/tf_static``): no joints, coordinates or checks."""
+        empty = np.zeros((1, 0))
+        return cls(empty, empty, empty, empty, frames, poses, empty, empty, empty,
+                   np.zeros((1, 6)), empty, empty, empty, empty)
+
     def rows(self, rows: slice) -> Block:
         """The samples ``rows`` of the block."""
         return Block(
