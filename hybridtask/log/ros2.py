@@ -291,16 +291,16 @@ class Ros2LogWriter(McapLogWriter):
     def _log(self, ns: np.ndarray, block: Block, doubles: np.ndarray) -> None:
         """Pack the messages of the samples at times ``ns`` [ns], then log them in order:
         sample after sample, topic after topic."""
-        ns = ns + self._start_ns
+        times = ns + self._start_ns  # the log's times: the simulated ones from --start-time
         packer = self._packer(block, _STAMP)
-        data = packer.pack(stamps(ns), doubles)
+        data = packer.pack(stamps(times), doubles)
         ends = (np.arange(0, len(data), packer.size)[:, None] + packer.starts).ravel().tolist()
         ends.append(len(data))
         messages = map(data.__getitem__, map(slice, ends, itertools.islice(ends, 1, None)))
         logs = [log for _, log in self._channels] * len(ns)
         try:
             collections.deque(map(operator.call, logs, messages,
-                                  np.repeat(ns, len(self._channels)).tolist()), maxlen=0)
+                                  np.repeat(times, len(self._channels)).tolist()), maxlen=0)
         except OSError as err:  # the disk is full, the file system went away
             self._write_failed(err)
         self._last_ns = int(ns[-1])
