@@ -28,8 +28,10 @@ from mcap_ros2.decoder import DecoderFactory  # noqa: E402
 TASK = Path(__file__).resolve().parent / "data" / "compile_cli" / "crank_short.yaml"
 SAMPLES = 1001  # at the task's own rate, 1 kHz: 16 blocks, the last one short
 NS = 1_000_000_000
+ONCE = ("/robot_description", "/tf_static")  # written once, at t = 0
 TYPES = {
     "/robot_description": "std_msgs/msg/String",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
     "/joint_states": "sensor_msgs/msg/JointState",
     "/joint_states/acceleration": "std_msgs/msg/Float64MultiArray",
     "/tf": "tf2_msgs/msg/TFMessage",
@@ -99,7 +101,7 @@ def test_the_header_schemas_and_encodings_are_what_ros2_bag_expects(
         assert schema.data.decode() == message_definition(schema.name)
     counts = summary.statistics.channel_message_counts if summary.statistics else {}
     assert {t: counts[c.id] for t, c in channels.items()} == {
-        t: 1 if t == "/robot_description" else SAMPLES for t in TYPES}
+        t: 1 if t in ONCE else SAMPLES for t in TYPES}
 
 
 def test_every_message_definition_is_complete_and_parses() -> None:
@@ -141,7 +143,8 @@ def test_every_value_equals_the_foxglove_profiles(logs: dict[str, Path]) -> None
     times = log_arrays(fox, "/joint_states", ["log_time"])["log_time"]
     assert len(times) == SAMPLES
     for topic, rows in ros.items():
-        if topic == "/robot_description":
+        if topic in ONCE:
+            assert [t for t, _, _ in rows] == [0], topic
             continue
         assert [t for t, _, _ in rows] == times.tolist(), topic
         for t, msg, _ in rows:  # every header's stamp is the log time
@@ -230,6 +233,7 @@ def test_simulate_writes_the_ros2_profile(tmp_path: Path) -> None:
     ros = decoded(out)
     assert set(ros) == set(TYPES)
     assert len(ros["/joint_states"]) == 21 and len(ros["/robot_description"]) == 1
+    assert len(ros["/tf_static"]) == 1
     labels, _ = array(ros["/checks"])
     assert "coupling_residual" in labels and "velocity_residual" not in labels
 
@@ -261,7 +265,7 @@ def test_a_nan_names_its_topic_and_field_and_writes_no_later_sample(tmp_path: Pa
     assert "data[j2]" in str(err.value) and "t=0.7 s" in str(err.value)
     ros = decoded(path)  # the writer closed: the samples before the NaN are in the file
     assert {topic: len(rows) for topic, rows in ros.items()} == {
-        t: 70 for t in TYPES if t != "/robot_description"}
+        t: 70 for t in TYPES if t not in ONCE}
 
 
 def test_an_aborted_log_leaves_no_file(tmp_path: Path) -> None:
