@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import NonFiniteError, TaskFileError
 from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.urdf_environment import ObjectModel, ObjectTerms
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
 
@@ -173,8 +174,13 @@ class EnvironmentModel:
         self._s = ca.SX.sym("s", self.e)
         self._sd = ca.SX.sym("sdot", self.e)
         self.parameter_names = tuple(self.parameters)
-        self._p = ca.SX.sym("p", len(self.parameter_names))
-        self.p_values = np.array([self.parameters[n] for n in self.parameter_names], dtype=float)
+        # An object's numbers (placement, offsets, joint constants) follow the parameters in p.
+        self.object = (None if spec.urdf is None else
+                       ObjectModel(spec.urdf, self.names_D, self.parameters))
+        numbers = np.zeros(0) if self.object is None else self.object.values
+        self._p = ca.SX.sym("p", len(self.parameter_names) + len(numbers))
+        self.p_values = np.concatenate(
+            ([self.parameters[n] for n in self.parameter_names], numbers)).astype(float)
         sym: dict[str, ca.SX] = {n: self._p[i] for i, n in enumerate(self.parameter_names)}
         # The same names with the parameters as numbers: parsed once with these too, so that a
         # part of an expression made of parameters only is refused where it overflows (a
@@ -254,6 +260,8 @@ class EnvironmentModel:
             plan += [(lag.kinetic, both_D, sd_D), (lag.potential, s_D, None),
                      (lag.dissipation, sd_D, None)]
             plan += [(x, None, None) for x in lag.force.values()]
+        if spec.urdf is not None:
+            plan += [(x, None, None) for x in spec.urdf.force.values()]
         fields = []
         for expr, first, second in plan:
             value = self._expr(expr)
@@ -281,8 +289,15 @@ class EnvironmentModel:
     def _build_kinematics(self) -> None:
         pose = self.spec.pose
         s, sd = self._s, self._sd
-        self._position = self._column(pose.position)
-        R = ca.SX.eye(3)
+        if self.object is not None:
+            numbers = self._p[len(self.parameter_names):]
+            self._object_terms: ObjectTerms = self.object.terms(s[self.k:], sd[self.k:],
+                                                                numbers)
+            self._position = self._object_terms.position
+            R = self._object_terms.rotation
+        else:
+            self._position = self._column(pose.position)
+            R = ca.SX.eye(3)
         for rot in pose.rotation:
             R = ca.mtimes(R, elementary_rotation(rot.axis, self._expr(rot.angle)))
         self._rotation = R
@@ -354,6 +369,9 @@ class EnvironmentModel:
         spec, d, k = self.spec, self.d, self.k
         sD, sdD = self._s[k:], self._sd[k:]
         lag = spec.lagrangian
+        if self.object is not None and spec.urdf is not None:
+            self._build_object_dynamics(spec.urdf.force)
+            return
         if d == 0 or lag is None:
             self._B_E, self._n_E = ca.SX(0, 0), ca.SX(0, 1)
             self._K_E = self._P_E = self._dissipated_power = ca.SX(0.0)
@@ -404,6 +422,27 @@ class EnvironmentModel:
         self._n_E = c_E + ca.gradient(P, sD) + dR - extra
         self._K_E, self._P_E = K, P
         self._dissipated_power = ca.dot(sdD, dR - extra)
+
+    def _build_object_dynamics(self, force: Mapping[str, Expr]) -> None:
+        """B_E, n_E (14b) and the energies from the object's URDF (urdf_environment)."""
+        terms = self._object_terms
+        extra = ca.SX.zeros(self.d)
+        for name, e in force.items():
+            extra[self.names_D.index(name)] = self._expr(e)
+        B0 = np.array(ca.Function("B_E", [self._s, self._p], [terms.B_E])(self.s0,
+                                                                          self.p_values))
+        eig = np.linalg.eigvalsh(0.5 * (B0 + B0.T))
+        if not eig.min() > 1e-12 * max(1.0, float(eig.max())):
+            moving = ", ".join(self.names_D)
+            raise TaskFileError(self.spec.urdf.location if self.spec.urdf else None,
+                                "the object's inertia B_E is singular at the initial state "
+                                f"(eigenvalues [{', '.join(f'{x:.6g}' for x in eig)}]): every "
+                                f"dynamic joint ({moving}) must move a link with mass or "
+                                "inertia (<inertial> in the URDF)")
+        self._B_E = terms.B_E
+        self._n_E = terms.n_E - extra
+        self._K_E, self._P_E = terms.kinetic, terms.potential
+        self._dissipated_power = ca.dot(self._sd[self.k:], terms.dissipated - extra)
 
     # -- evaluation ---------------------------------------------------------------------------
 

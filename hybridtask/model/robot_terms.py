@@ -63,6 +63,7 @@ __all__ = [
     "build_phases",
     "compiled_function",
     "compiled_functions",
+    "placed_object_terms",
     "placed_poses_function",
     "placed_robot_function",
     "placement_size",
@@ -673,6 +674,40 @@ def placed_robot_function(model: pin.Model, frame_id: int, *, name: str = "robot
                ca.mtimes(R, local.rotation)]
     return ca.Function(name, [q, qdot, r], outputs, ["q", "qdot", "placement"],
                        list(SymbolicRobotTerms._fields), {"cse": cse})
+
+
+def placed_object_terms(model: pin.Model, frame_id: int, q: ca.SX, qdot: ca.SX,
+                        placement: ca.SX) -> tuple[SymbolicRobotTerms, ca.SX]:
+    """The terms of :func:`symbolic_robot_terms` (no damping) of a model placed in W, and its
+    potential energy P(q) = −Σᵢ mᵢ g·cᵢ [J] in W (Pinocchio's ``computePotentialEnergy``).
+
+    ``placement`` = (base xyz [m], base rpy [rad], tool xyz [m], tool rpy [rad]), 12 entries
+    (SX, e.g. inputs): as in :func:`placed_robot_function`, the terms are computed in the base
+    frame with gravity rotated into it, then rotated and moved into W.
+    """
+    R_b = _rpy(placement[3:6])
+    g_W = _vec3(model.gravity.linear)
+    g_B: Vec3 = _matvec(_columns(R_b), g_W)  # R_bᵀ g
+    tool = (_rpy(placement[9:12]), (placement[6], placement[7], placement[8]))
+    local = symbolic_robot_terms(model, frame_id, 0.0, q, qdot, gravity=g_B, tool=tool)
+    joints = _joints(model)
+    kin = _kinematics(joints, q)
+    potential: Scalar = 0.0
+    mass = 0.0
+    for i, joint in enumerate(joints, start=1):
+        if joint.mass != 0.0:
+            c = _vadd(_matvec(kin.rotation[i], joint.com), kin.position[i])
+            potential = _sub(potential, _mul(joint.mass, _dot(g_B, c)))
+            mass += joint.mass
+    p_b = (placement[0], placement[1], placement[2])
+    potential = _sub(potential, _mul(mass, _dot(g_W, p_b)))  # the base's height
+    R = _sx_matrix(R_b)
+    R6 = ca.diagcat(R, R)
+    terms = SymbolicRobotTerms(local.B, local.n, ca.mtimes(R6, local.J),
+                               ca.mtimes(R6, local.Jdot_qdot),
+                               placement[0:3] + ca.mtimes(R, local.position),
+                               ca.mtimes(R, local.rotation))
+    return terms, ca.SX(potential)
 
 
 def quaternion_of(R: ca.SX) -> ca.SX:

@@ -87,6 +87,16 @@ def check_expressions(task: Task) -> None:
         for column in columns.values():
             for item in column:
                 scope.check(item, geometric, "a force direction")
+    if env.urdf is not None:
+        obj = env.urdf
+        for value in (*obj.offset[0], *obj.offset[1], *obj.placement[0], *obj.placement[1]):
+            scope.check(value, parameters, "the object's placement or offset")
+        for value in (*obj.locked.values(), *obj.damping.values(), *obj.friction.values(),
+                      obj.friction_velocity):
+            scope.check(value, parameters, "a constant of the object's joints")
+        both = [*parameters, *dynamic, *(f"{name}_dot" for name in dynamic)]
+        for force in obj.force.values():
+            scope.check(force, both, "a generalized force")
     if env.lagrangian is not None:
         lag = env.lagrangian
         dynamic_rates = [f"{name}_dot" for name in dynamic]

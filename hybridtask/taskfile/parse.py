@@ -25,6 +25,7 @@ from hybridtask.taskfile.spec import (
     Expr,
     FeedbackSpec,
     LagrangianSpec,
+    ObjectSpec,
     PoseSpec,
     ProfileSpec,
     RedundancySpec,
@@ -38,12 +39,16 @@ from hybridtask.taskfile.spec import (
     locked_value_key,
 )
 from hybridtask.taskfile.units import force_units
+from hybridtask.taskfile.urdf_object import ObjectStructure, read_object_structure
 
 __all__ = ["MAX_COORDINATES", "load_task", "parse_document"]
 
 MAX_COORDINATES = 6
 _DEFAULT_RATE = 1000.0
 _DEFAULT_KP, _DEFAULT_KD = 2500.0, 100.0
+# fields of an environment from a URDF only
+_OBJECT_FIELDS = ("frame", "offset", "placement", "locked", "rotation", "force",
+                  "friction_velocity")
 _LIMITS = {
     "effort": "effort_limit",
     "velocity": "velocity_limit",
@@ -182,10 +187,15 @@ class _Parser:
             field_locations=locations,
         )
 
-    def coordinates(self, group: str, data: dict[str, Any]) -> tuple[CoordinateSpec, ...]:
+    def coordinates(self, group: str, data: dict[str, Any],
+                    units: dict[str, str] | None = None) -> tuple[CoordinateSpec, ...]:
+        """The coordinates of ``group``; ``units`` (an object's joints, by coordinate) makes
+        ``initial`` optional (default 0, the URDF's zero) and gives the default units."""
         out = []
         for name, value in data.items():
             p: FieldPath = ("environment", group, name)
+            if "initial" not in value and units is None:
+                raise self.doc.error(p, "missing required field 'initial'", key=True)
             if name.endswith("_dot"):
                 raise TaskFileError(
                     self.key_loc(p),
@@ -198,16 +208,31 @@ class _Parser:
             out.append(
                 CoordinateSpec(
                     name=name,
-                    initial=self.expr((*p, "initial"), value["initial"]),
+                    initial=self.expr((*p, "initial") if "initial" in value else p,
+                                      value.get("initial", 0)),
                     velocity=self.expr((*p, "velocity") if "velocity" in value else p, velocity),
                     location=self.key_loc(p),
-                    unit=value.get("unit"),
+                    unit=value.get("unit", (units or {}).get(name)),
                 )
             )
         return tuple(out)
 
     def environment(self, data: dict[str, Any]) -> EnvironmentSpec:
         p: FieldPath = ("environment",)
+        if "urdf" in data:
+            return self.object_environment(data)
+        for key in _OBJECT_FIELDS:
+            if key in data:
+                raise self.doc.error((*p, key), f"environment.{key} belongs to an environment "
+                                     "from a URDF (environment.urdf); this one is written as "
+                                     "expressions (pose, lagrangian)", key=True)
+        for name, value in data.get("dynamic", {}).items():
+            for key in ("joint", "damping", "friction"):
+                if key in value:
+                    raise self.doc.error((*p, "dynamic", name, key), f"'{key}' belongs to a "
+                                         "coordinate of an object from a URDF "
+                                         "(environment.urdf); here the lagrangian gives the "
+                                         "dynamics", key=True)
         kinematic = self.coordinates("kinematic", data.get("kinematic", {}))
         dynamic = self.coordinates("dynamic", data.get("dynamic", {}))
         k, d = len(kinematic), len(dynamic)
@@ -245,6 +270,162 @@ class _Parser:
             column_locations={name: self.key_loc((*p, group, name)) for group in
                               ("active", "reaction") for name in data.get(group, {})},
         )
+
+    def object_environment(self, data: dict[str, Any]) -> EnvironmentSpec:
+        """An environment from an articulated object's URDF (docs/task-format.md)."""
+        p: FieldPath = ("environment",)
+        for key in ("pose", "lagrangian"):
+            if key in data:
+                raise self.doc.error((*p, key), f"environment.{key} cannot be given with "
+                                     "environment.urdf: the object's URDF gives the pose and the "
+                                     "dynamics (the hand's free rotations go in "
+                                     "environment.rotation, extra forces in environment.force)",
+                                     key=True)
+        display = str(Path(self.doc.file).parent / data["urdf"])
+        structure = read_object_structure(self.resolve(data["urdf"]), display,
+                                          self.loc((*p, "urdf")))
+        self.object_frame(data["frame"], structure)
+        locked = self.object_locked(data.get("locked", {}), structure)
+        joints = self.object_joints(data, structure, locked)
+        units = {name: structure.joints[joint].unit for name, joint in joints.items()}
+        dynamic_data = data.get("dynamic") or {name: {} for name in joints}
+        kinematic = self.coordinates("kinematic", data.get("kinematic", {}))
+        for name in dynamic_data:  # the defaults are the joints' names
+            if not name.isidentifier() or keyword.iskeyword(name):
+                raise TaskFileError(self.loc((*p, "urdf")), f"joint '{name}' of "
+                                    f"{structure.path} is not a valid coordinate name: name it "
+                                    f"in environment.dynamic, e.g. {{dynamic: {{my_name: "
+                                    f"{{joint: {name}}}}}}}")
+        dynamic = self.coordinates("dynamic", dynamic_data, units)
+        k, d = len(kinematic), len(dynamic)
+        if k + d > MAX_COORDINATES:
+            raise self.doc.error((*p, "dynamic"), f"too many coordinates: e = k + d = {k} + {d}"
+                                 f" = {k + d}, at most {MAX_COORDINATES}")
+        rotation = tuple(
+            Rotation(axis, self.expr((*p, "rotation", i, axis), angle))
+            for i, item in enumerate(data.get("rotation", []))
+            for axis, angle in item.items()
+        )
+        names = [c.name for c in dynamic]
+        per_joint: dict[str, dict[str, Expr]] = {"damping": {}, "friction": {}}
+        for name, value in dynamic_data.items():
+            for what, exprs in per_joint.items():
+                if what in value:
+                    exprs[name] = self.expr((*p, "dynamic", name, what), value[what])
+                elif (number := getattr(structure.joints[joints[name]], what)) != 0.0:
+                    exprs[name] = Expr(repr(number), self.loc((*p, "urdf")))
+        force = {}
+        for name, value in data.get("force", {}).items():
+            if name not in names:
+                raise UnknownNameError(self.key_loc((*p, "force", name)), "dynamic coordinate",
+                                       name, names)
+            force[name] = self.expr((*p, "force", name), value)
+        weights = data.get("weights", {})
+        columns = {**data.get("active", {}), **data.get("reaction", {})}
+        obj = ObjectSpec(
+            urdf=self.resolve(data["urdf"]),
+            frame=data["frame"],
+            offset=self.expr_transform((*p, "offset"), data.get("offset")),
+            placement=self.expr_transform((*p, "placement"), data.get("placement")),
+            joints=joints,
+            locked=locked,
+            damping=per_joint["damping"],
+            friction=per_joint["friction"],
+            friction_velocity=self.expr((*p, "friction_velocity") if "friction_velocity" in data
+                                        else (*p, "urdf"), data.get("friction_velocity", 0.01)),
+            force=force,
+            location=self.key_loc((*p, "urdf")),
+            field_locations={key: self.loc((*p, key)) for key in data},
+        )
+        return EnvironmentSpec(
+            kinematic=kinematic,
+            dynamic=dynamic,
+            pose=PoseSpec((), rotation, self.key_loc(p)),  # type: ignore[arg-type]
+            lagrangian=None,
+            reaction=self.wrenches(
+                data, "reaction", MAX_COORDINATES - k - d, "6 - e reaction columns"
+            ),
+            active=self.wrenches(data, "active", d, "one active column per dynamic coordinate"),
+            weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
+            weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
+            location=self.key_loc(p),
+            force_units={name: c["unit"] for name, c in columns.items()
+                         if isinstance(c, dict) and "unit" in c},
+            column_locations={name: self.key_loc((*p, group, name)) for group in
+                              ("active", "reaction") for name in data.get(group, {})},
+            urdf=obj,
+        )
+
+    def object_frame(self, frame: str, structure: ObjectStructure) -> None:
+        """The contact frame must be a link or joint of the object that a joint moves."""
+        where = self.loc(("environment", "frame"))
+        link = structure.joints[frame].child if frame in structure.joints else frame
+        if link not in structure.links:
+            raise UnknownNameError(where, "link or joint", frame,
+                                   [*structure.links, *structure.joints])
+        if not structure.moves(link):
+            moving = [name for name in structure.links if structure.moves(name)]
+            raise TaskFileError(where, f"the contact frame '{frame}' is fixed to the world (no "
+                                f"movable joint between it and the root link "
+                                f"'{structure.root}'): the hand would hold a fixed object. "
+                                f"Choose a link the object's joints move "
+                                f"({', '.join(moving) or 'none'}), or write a fixed contact as "
+                                "an environment with pose and no dynamic coordinates")
+
+    def object_locked(self, data: dict[str, Any], structure: ObjectStructure
+                      ) -> dict[str, Expr]:
+        locked = {}
+        for name, value in data.items():
+            path: FieldPath = ("environment", "locked", name)
+            if name not in structure.joints or not structure.joints[name].movable:
+                raise UnknownNameError(self.key_loc(path), "movable joint", name,
+                                       structure.movable)
+            locked[name] = self.expr(path, value)
+        return locked
+
+    def object_joints(self, data: dict[str, Any], structure: ObjectStructure,
+                      locked: dict[str, Expr]) -> dict[str, str]:
+        """The URDF joint of each dynamic coordinate: the ones named, else every movable
+        joint not locked; every movable joint is one or the other."""
+        p: FieldPath = ("environment", "dynamic")
+        given = data.get("dynamic")
+        if not given:
+            joints = {name: name for name in structure.movable if name not in locked}
+            if not joints:
+                raise self.doc.error(("environment", "urdf"), f"{structure.path} has no movable "
+                                     "joint that is not locked: an object needs a dynamic "
+                                     "coordinate (d >= 1)")
+            return joints
+        joints = {}
+        for name, value in given.items():
+            joint = value.get("joint", name)
+            where = self.loc((*p, name, "joint")) if "joint" in value else self.key_loc((*p, name))
+            if joint not in structure.joints or not structure.joints[joint].movable:
+                raise UnknownNameError(where, "movable joint", joint, structure.movable)
+            if joint in locked:
+                raise TaskFileError(where, f"joint '{joint}' is both dynamic and locked")
+            if joint in joints.values():
+                raise TaskFileError(where, f"joint '{joint}' is the joint of two coordinates")
+            joints[name] = joint
+        free = [j for j in structure.movable if j not in locked and j not in joints.values()]
+        if free:
+            raise self.doc.error(p, f"joint{'s' if len(free) > 1 else ''} {', '.join(free)} "
+                                 f"of {structure.path} {'are' if len(free) > 1 else 'is'} "
+                                 "neither dynamic nor locked: add each to environment.dynamic "
+                                 "or hold it with environment.locked", key=True)
+        return joints
+
+    def expr_transform(self, path: FieldPath, value: dict[str, Any] | None
+                       ) -> tuple[tuple[Expr, Expr, Expr], tuple[Expr, Expr, Expr]]:
+        """xyz [m] and rpy [rad] as expressions of the parameters (default 0)."""
+        value = value or {}
+        out = []
+        for key in ("xyz", "rpy"):
+            items = value.get(key, [0, 0, 0])
+            q: FieldPath = (*path, key) if key in value else path
+            out.append(tuple(self.expr((*q, i) if key in value else q, v)
+                             for i, v in enumerate(items)))
+        return out[0], out[1]  # type: ignore[return-value]
 
     def optional_expr(self, path: FieldPath, value: Any) -> Expr | None:
         return None if value is None else self.expr(path, value)

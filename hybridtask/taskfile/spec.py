@@ -19,6 +19,7 @@ __all__ = [
     "Expr",
     "FeedbackSpec",
     "LagrangianSpec",
+    "ObjectSpec",
     "PoseSpec",
     "ProfileSpec",
     "RedundancySpec",
@@ -131,6 +132,30 @@ class LagrangianSpec:
 
 
 @dataclass(frozen=True)
+class ObjectSpec:
+    """An articulated object from a URDF (docs/task-format.md#environment-from-a-urdf): its
+    contact frame, placement, locked joints and the dynamic coordinates' joints and constants.
+
+    Every number is an expression of the parameters (xyz [m], rpy [rad]); ``joints`` maps each
+    dynamic coordinate (in the order of s_D) to its URDF joint; ``damping`` [N·m·s/rad, N·s/m]
+    and ``friction`` [N·m, N] override the URDF's ``<dynamics>`` by coordinate.
+    """
+
+    urdf: Path
+    frame: str
+    offset: tuple[tuple[Expr, Expr, Expr], tuple[Expr, Expr, Expr]]  # (xyz, rpy) of C
+    placement: tuple[tuple[Expr, Expr, Expr], tuple[Expr, Expr, Expr]]  # of the base in W
+    joints: dict[str, str]  # dynamic coordinate -> URDF joint
+    locked: dict[str, Expr]  # URDF joint -> held value [rad, m]
+    damping: dict[str, Expr]  # dynamic coordinate -> viscous damping
+    friction: dict[str, Expr]  # dynamic coordinate -> Coulomb friction (smoothed)
+    friction_velocity: Expr  # ε of the smoothed friction f tanh(ṡ/ε) [rad/s, m/s]
+    force: dict[str, Expr]  # dynamic coordinate -> extra generalized force
+    location: Location
+    field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
+
+
+@dataclass(frozen=True)
 class EnvironmentSpec:
     """The environment's parameterization s = (s_K, s_D), Γ(s), dynamics and force bases."""
 
@@ -145,6 +170,7 @@ class EnvironmentSpec:
     location: Location
     force_units: dict[str, str] = field(default_factory=dict)  # given units: N | Nm, by column
     column_locations: dict[str, Location] = field(default_factory=dict, compare=False)
+    urdf: ObjectSpec | None = None  # an articulated object: Γ(s), B_E, n_E from its URDF
 
 
 @dataclass(frozen=True)
@@ -257,4 +283,7 @@ class Task:
     def input_files(self) -> tuple[Path, ...]:
         """Every file the task reads: itself, its URDF and its CSV profiles."""
         profiles = (*self.task.motion.values(), *self.task.force.values())
-        return (self.path, self.robot.urdf, *(p.csv for p in profiles if p.csv is not None))
+        urdf = self.environment.urdf
+        objects = () if urdf is None else (urdf.urdf,)
+        return (self.path, self.robot.urdf, *objects,
+                *(p.csv for p in profiles if p.csv is not None))
