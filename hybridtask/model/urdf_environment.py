@@ -5,7 +5,7 @@ CasADi expressions of the dynamic coordinates s_D and their rates (the other mov
 held at their locked values), the pose of the contact frame C in W, the joint-space inertia
 and the nonlinear effects c + g, and the potential energy. From them (14b):
 
-    B_E(s_D) = M_DD,     n_E = (c + g)_D + D ṡ_D + f tanh(ṡ_D/ε) − φ
+    B_E(s_D) = M_DD,     n_E = (c + g)_D + D ṡ_D + f ṡ_D/√(ṡ_D² + ε²) − φ
 
 D the joints' viscous damping, f their Coulomb friction smoothed by ε, φ the task's extra
 forces. The object's numbers (placement, offset of C, locked values, damping, friction, ε) are
@@ -45,7 +45,7 @@ class ObjectTerms(NamedTuple):
     n_E: ca.SX  # d, without the extra forces φ [N·m, N]
     kinetic: ca.SX  # K_E = ½ṡ_DᵀB_Eṡ_D [J]
     potential: ca.SX  # P_E [J]
-    dissipated: ca.SX  # d, D ṡ_D + f tanh(ṡ_D/ε): the generalized forces that dissipate
+    dissipated: ca.SX  # d, D ṡ_D + f ṡ_D/√(ṡ_D² + ε²): the generalized forces that dissipate
     J: ca.SX  # 6×d, Pinocchio's LOCAL_WORLD_ALIGNED Jacobian of C in s_D (for checks)
 
 
@@ -99,7 +99,7 @@ class ObjectModel:
         labels += [(f"locked.{j}", x) for j, x in spec.locked.items()]
         zero = Expr("0", where)
         labels += [(f"dynamic.{n}.damping", spec.damping.get(n, zero)) for n in names_D]
-        # friction only where there is some: tanh(ṡ/ε) costs instructions
+        # friction only where there is some: its smoothing costs instructions
         self.friction_index = tuple(i for i, n in enumerate(names_D) if n in spec.friction)
         labels += [(f"dynamic.{names_D[i]}.friction", spec.friction[names_D[i]])
                    for i in self.friction_index]
@@ -137,7 +137,7 @@ class ObjectModel:
             n_f = len(self.friction_index)
             friction, epsilon = numbers[12 + L + d:12 + L + d + n_f], numbers[12 + L + d + n_f]
             for k, i in enumerate(self.friction_index):
-                dissipated[i] += friction[k] * ca.tanh(sdot_D[i] / epsilon)
+                dissipated[i] += friction[k] * sdot_D[i] / ca.sqrt(sdot_D[i] ** 2 + epsilon**2)
         terms, potential = placed_object_terms(self.model, self.frame_id, ca.vertcat(*q),
                                                ca.vertcat(*qdot), numbers[0:12])
         index = list(self.q_index)

@@ -149,7 +149,7 @@ class ObjectSpec:
     locked: dict[str, Expr]  # URDF joint -> held value [rad, m]
     damping: dict[str, Expr]  # dynamic coordinate -> viscous damping
     friction: dict[str, Expr]  # dynamic coordinate -> Coulomb friction (smoothed)
-    friction_velocity: Expr  # ε of the smoothed friction f tanh(ṡ/ε) [rad/s, m/s]
+    friction_velocity: Expr  # ε of the smoothed friction f ṡ/√(ṡ² + ε²) [rad/s, m/s]
     force: dict[str, Expr]  # dynamic coordinate -> extra generalized force
     location: Location
     field_locations: dict[str, Location] = field(default_factory=dict, compare=False)
