@@ -6,7 +6,9 @@ From the task's expressions, CasADi builds once, by automatic differentiation:
 - T(s) = ∂v/∂ṡ (5), split [T_K T_D] (6), and Ṫṡ exactly (``jtimes``);
 - Y_R(s), a basis of ker Tᵀ (8)–(9), named in the file or computed smoothly;
 - Y_A(s), active directions (16)–(21), named or the D-columns of Tᵀ's W-pseudoinverse;
-- B_E(s_D) and n_E(s_D, ṡ_D) of (14b) from K_E, P_E, R_E and extra forces.
+- B_E(s_D) and n_E(s_D, ṡ_D) of (14b) from K_E, P_E, R_E and extra forces, or, for an
+  object from a URDF (``environment.urdf``), Γ(s), B_E and n_E from its Pinocchio model
+  (:mod:`hybridtask.model.urdf_environment`).
 
 All of it is one compiled function of (s, ṡ, p); :meth:`EnvironmentModel.terms` evaluates it.
 The task's parameters p are an input of every function, never constants folded into them:
