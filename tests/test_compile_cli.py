@@ -73,8 +73,9 @@ def leftovers(folder: Path) -> list[str]:
 
 
 def relaxed_copy(task_file: Path, folder: Path) -> Path:
-    """``task_file`` copied into ``folder`` under the same name, with its URDF path made
-    absolute and the tolerances of ``RELAXED_AT_250_HZ``; everything else byte for byte."""
+    """``task_file`` copied into ``folder`` under the same name, with its URDF paths (the
+    robot's, and an object's) made absolute and the tolerances of ``RELAXED_AT_250_HZ``;
+    everything else byte for byte."""
     text = task_file.read_text(encoding="utf-8")
     assert "tolerances:" not in text, "merge the task's own tolerances here"
 
@@ -82,7 +83,7 @@ def relaxed_copy(task_file: Path, folder: Path) -> Path:
         return m.group(1) + json.dumps(str((task_file.parent / m.group(2)).resolve()))
 
     text, count = re.subn(r"^(\s*urdf:\s*)(\S+)", absolute, text, flags=re.M)
-    assert count == 1
+    assert count == 1 + ("\n  urdf:" in text.split("\nenvironment:")[1])
     block = "  tolerances: {" + ", ".join(f"{k}: {v:g}" for k, v in RELAXED_AT_250_HZ.items())
     block += "}"
     if re.search(r"^checks:[ \t]*$", text, flags=re.M):
