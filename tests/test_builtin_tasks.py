@@ -2,7 +2,9 @@
 ``simulate`` (the task file's own simulate defaults) exit 0, every check passing.
 
 Each task is compiled once, at its own rate, with its MCAP log; simulate's feedforward reads
-its torques from that log (the torques it would compile on the fly, bit for bit).
+its torques from that log (the torques it would compile on the fly, bit for bit). Validate's
+path check at the task's rate is compile's own loop (tests/test_validate_predicts_compile.py
+shows its values equal compile's), so here it runs at a coarser ``--path-rate``.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from hybridtask.commands.simulate import SimulationOptions, resolved_options, si
 from hybridtask.commands.validate import validate_task
 from hybridtask.taskfile import load_task
 
+PATH_RATE = 200.0  # [Hz]
+
 
 def _failed(checks) -> list[str]:
     return [f"{c.name} {c.value:.3g} (tolerance {c.tolerance:g}, t = {c.time})"
@@ -26,9 +30,8 @@ def _failed(checks) -> list[str]:
 @pytest.mark.parametrize("path", BUILTIN_TASKS, ids=lambda p: p.stem)
 def test_builtin_task_validates_compiles_and_simulates(path: Path, tmp_path: Path) -> None:
     task = load_task(path)
-    report = validate_task(task)
+    report = validate_task(task, path_rate=PATH_RATE)
     assert report.passed, _failed(report.checks)
-    assert report.path_rate == task.task.rate  # the robot's path at compile's own rate
     log = tmp_path / f"{path.stem}.mcap"
     result = compile_task(task, log)
     assert result.passed, _failed(result.checks)

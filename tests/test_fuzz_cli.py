@@ -52,7 +52,7 @@ MAX_SHOWN_CHARS = 3000  # of the offending input, in a failure message
 # stays valid costs a full validate (up to 2 s), hence fewer of those per built-in task.
 BYTES_EXAMPLES = 150
 YAMLISH_EXAMPLES = 200
-MUTATION_EXAMPLES = 25
+MUTATION_BUDGET = 225  # mutated built-in tasks in all, shared among the tasks
 
 
 
@@ -454,7 +454,7 @@ def dump(tree: Tree) -> bytes:
 
 
 @pytest.mark.parametrize("task", sorted(TREES))
-@fuzz(MUTATION_EXAMPLES)
+@fuzz(max(10, MUTATION_BUDGET // len(TREES)))
 @given(data=st.data())
 def test_mutated_builtin_task(worker: Worker, sandbox: Path, task: str,
                               data: st.DataObject) -> None:
