@@ -116,14 +116,4 @@ class CdrPacker(Packer):
             self._times += [start + offset for offset in layout.stamps]
             template += layout.data
             self.bounds.append((start, len(template)))
-        doubles.sort()
-        self._stamp_size = 8
-        self.size = len(template)  # bytes of a row
-        self.starts = np.array([a for a, _ in self.bounds])  # where each message starts
-        self._template = np.frombuffer(bytes(template), np.uint8)
-        offsets = np.array([offset for _, offset, _ in doubles], np.intp)
-        # the byte columns of the doubles, in the order of their values, then of the stamps
-        self._columns = np.concatenate([
-            (offsets[:, None] + np.arange(8)).reshape(-1),
-            *(np.arange(start, start + 8) for start in self._times)])
-        self.labels = tuple(label for _, _, label in doubles)  # each double's field path
+        self._finish(template, doubles, 8)

@@ -186,7 +186,13 @@ class Packer:
             self.bounds.append((start, len(template)))
         if len(stamp_sizes) > 1:
             raise ValueError(f"timestamps of different sizes {sorted(stamp_sizes)}")
-        self._stamp_size = stamp_sizes.pop() if stamp_sizes else 0
+        self._finish(template, doubles, stamp_sizes.pop() if stamp_sizes else 0)
+
+    def _finish(self, template: bytearray, doubles: list[tuple[int, int, str]],
+                stamp_size: int) -> None:
+        """The row template and the byte columns of its doubles (``(index, offset, label)``)
+        and stamps (at :attr:`_times`, ``stamp_size`` bytes each)."""
+        self._stamp_size = stamp_size
         doubles.sort()
         self.size = len(template)  # bytes of a row
         self.starts = np.array([a for a, _ in self.bounds])  # where each message starts
@@ -195,7 +201,7 @@ class Packer:
         offsets = np.array([offset for _, offset, _ in doubles], np.intp)
         self._columns = np.concatenate([
             (offsets[:, None] + np.arange(8)).reshape(-1),
-            *(np.arange(start, start + self._stamp_size) for start in self._times)])
+            *(np.arange(start, start + stamp_size) for start in self._times)])
         self.labels = tuple(label for _, _, label in doubles)  # each double's field path
 
     def pack(self, stamps: np.ndarray, doubles: np.ndarray) -> bytes:

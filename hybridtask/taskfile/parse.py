@@ -263,24 +263,12 @@ class _Parser:
             for i, item in enumerate(pose.get("rotation", []))
             for axis, angle in item.items()
         )
-        weights = data.get("weights", {})
-        columns = {**data.get("active", {}), **data.get("reaction", {})}
         return EnvironmentSpec(
             kinematic=kinematic,
             dynamic=dynamic,
             pose=PoseSpec(position, rotation, self.key_loc((*p, "pose"))),  # type: ignore[arg-type]
             lagrangian=self.lagrangian(data, dynamic),
-            reaction=self.wrenches(
-                data, "reaction", MAX_COORDINATES - k - d, "6 - e reaction columns"
-            ),
-            active=self.wrenches(data, "active", d, "one active column per dynamic coordinate"),
-            weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
-            weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
-            location=self.key_loc(p),
-            force_units={name: c["unit"] for name, c in columns.items()
-                         if isinstance(c, dict) and "unit" in c},
-            column_locations={name: self.key_loc((*p, group, name)) for group in
-                              ("active", "reaction") for name in data.get(group, {})},
+            **self.forces_and_weights(data, k, d),
         )
 
     def object_environment(self, data: dict[str, Any]) -> EnvironmentSpec:
@@ -332,8 +320,6 @@ class _Parser:
                 raise UnknownNameError(self.key_loc((*p, "force", name)), "dynamic coordinate",
                                        name, names)
             force[name] = self.expr((*p, "force", name), value)
-        weights = data.get("weights", {})
-        columns = {**data.get("active", {}), **data.get("reaction", {})}
         obj = ObjectSpec(
             urdf=self.resolve(data["urdf"]),
             frame=data["frame"],
@@ -354,17 +340,7 @@ class _Parser:
             dynamic=dynamic,
             pose=PoseSpec((), rotation, self.key_loc(p)),  # type: ignore[arg-type]
             lagrangian=None,
-            reaction=self.wrenches(
-                data, "reaction", MAX_COORDINATES - k - d, "6 - e reaction columns"
-            ),
-            active=self.wrenches(data, "active", d, "one active column per dynamic coordinate"),
-            weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
-            weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
-            location=self.key_loc(p),
-            force_units={name: c["unit"] for name, c in columns.items()
-                         if isinstance(c, dict) and "unit" in c},
-            column_locations={name: self.key_loc((*p, group, name)) for group in
-                              ("active", "reaction") for name in data.get(group, {})},
+            **self.forces_and_weights(data, k, d),
             urdf=obj,
         )
 
@@ -478,6 +454,26 @@ class _Parser:
             ),
             force=force,
             location=self.key_loc(p),
+        )
+
+    def forces_and_weights(self, data: dict[str, Any], k: int, d: int) -> dict[str, Any]:
+        """The fields of :class:`EnvironmentSpec` both kinds of environment share: Y_R and Y_A
+        columns, their units and locations, the weights W and the section's location."""
+        p: FieldPath = ("environment",)
+        weights = data.get("weights", {})
+        columns = {**data.get("active", {}), **data.get("reaction", {})}
+        return dict(
+            reaction=self.wrenches(
+                data, "reaction", MAX_COORDINATES - k - d, "6 - e reaction columns"
+            ),
+            active=self.wrenches(data, "active", d, "one active column per dynamic coordinate"),
+            weight_linear=self.optional_expr((*p, "weights", "linear"), weights.get("linear")),
+            weight_angular=self.optional_expr((*p, "weights", "angular"), weights.get("angular")),
+            location=self.key_loc(p),
+            force_units={name: c["unit"] for name, c in columns.items()
+                         if isinstance(c, dict) and "unit" in c},
+            column_locations={name: self.key_loc((*p, group, name)) for group in
+                              ("active", "reaction") for name in data.get(group, {})},
         )
 
     def wrenches(
