@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
+from hybridtask.log.scene import scene_doubles, scene_geometry, scene_topic
 from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output, make_folder, plan_output
@@ -262,7 +263,8 @@ def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...]
         check_names=check_names, desired_names=desired_names,
         frame_names=(*robot.link_names, "environment_contact"),
         attachments=[(task.path.name, "application/yaml", task.source.encode()),
-                     (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())])
+                     (robot.urdf_path.name, "application/xml", robot.urdf_text.encode())],
+        extra_topics=[scene_topic(env_model)])
     return writer.__enter__()
 
 
@@ -331,4 +333,6 @@ def _write(writer: McapLogWriter, system: ContactSystem, block: CompiledBlock) -
         s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
         lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:],
         desired=desired_rows(ref.s, ref.sdot, c["lambda_A"], ref.lambda_R),
-        checks=np.column_stack(list(block.checks.values())))
+        checks=np.column_stack(list(block.checks.values())),
+        scene=scene_doubles(scene_geometry(system.environment), system.task.environment
+                            .scene_scale, x["s"], c["env_position"], st["F"], c["F"]))

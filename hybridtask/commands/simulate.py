@@ -38,6 +38,7 @@ from hybridtask.commands.compile import (
 from hybridtask.errors import TaskFileError, UnknownNameError
 from hybridtask.log import read_topic
 from hybridtask.log.decode import decoder, message_type
+from hybridtask.log.scene import desired_wrench, scene_doubles, scene_geometry
 from hybridtask.model.system import ContactSystem, build_system
 from hybridtask.outputs import Output
 from hybridtask.run.blocks import BLOCK, compile_blocks
@@ -394,7 +395,11 @@ class _Log:
             s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
             lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:],
             desired=desired_rows(ref.s, ref.sdot, ref.lambda_A, ref.lambda_R),
-            checks=np.column_stack([block.checks[name] for name in self.names]))
+            checks=np.column_stack([block.checks[name] for name in self.names]),
+            scene=scene_doubles(scene_geometry(self.system.environment),
+                                self.system.task.environment.scene_scale, x["s"], env.position,
+                                st["F"], desired_wrench(env.Y_A, env.Y_R, ref.lambda_A,
+                                                        ref.lambda_R)))
 
 
 def simulate_task(source: str | Path | Task, options: SimulationOptions = SimulationOptions(),

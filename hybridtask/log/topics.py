@@ -15,7 +15,7 @@ adding a topic is adding a class here. A topic gives
 from __future__ import annotations
 
 from collections.abc import Hashable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
@@ -49,7 +49,8 @@ class Block:
     """The numbers of N samples, one row per sample (float64 arrays, their shapes checked).
 
     ``frames``: ``(child, parent)`` of every transform; ``poses``: (N, 7·frames), their
-    position xyz [m] and quaternion xyzw, 7 numbers a frame, in the same order.
+    position xyz [m] and quaternion xyzw, 7 numbers a frame, in the same order; ``scene``:
+    the numbers of ``/scene`` (:func:`hybridtask.log.scene.scene_doubles`), if it is logged.
     """
 
     q: np.ndarray
@@ -66,6 +67,7 @@ class Block:
     lambda_R: np.ndarray
     desired: np.ndarray
     checks: np.ndarray
+    scene: np.ndarray = field(default_factory=lambda: np.empty((0, 0)))
 
     def rows(self, rows: slice) -> Block:
         """The samples ``rows`` of the block."""
@@ -73,7 +75,8 @@ class Block:
             q=self.q[rows], qdot=self.qdot[rows], qddot=self.qddot[rows], u=self.u[rows],
             frames=self.frames, poses=self.poses[rows], s=self.s[rows], sdot=self.sdot[rows],
             sddot=self.sddot[rows], wrench6=self.wrench6[rows], lambda_A=self.lambda_A[rows],
-            lambda_R=self.lambda_R[rows], desired=self.desired[rows], checks=self.checks[rows])
+            lambda_R=self.lambda_R[rows], desired=self.desired[rows], checks=self.checks[rows],
+            scene=self.scene[rows])
 
 
 class Topic:

@@ -16,6 +16,7 @@ parser reads back to the same message (proto3 parsers accept an explicit default
 from __future__ import annotations
 
 import itertools
+import struct
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from functools import cache
@@ -115,6 +116,11 @@ class Layout:
     def double(self, name: str, index: int, label: str) -> Layout:
         """A ``double`` field: ``values[index]`` at each sample, ``label`` its field path."""
         self.pieces += [self._tag(name, _FIXED64), _Slot(8, index, label)]
+        return self
+
+    def constant(self, name: str, value: float) -> Layout:
+        """A ``double`` field of constant value."""
+        self.pieces.append(self._tag(name, _FIXED64) + struct.pack("<d", value))
         return self
 
     def string(self, name: str, value: str) -> Layout:

@@ -266,6 +266,8 @@ class McapLogWriter:
         chunk_size: uncompressed size at which a chunk is closed [bytes].
         guard: called right before the rename onto ``path``; it raises to refuse it
             (:meth:`hybridtask.outputs.Output.check`).
+        extra_topics: topics logged after :data:`~hybridtask.log.topics.TOPICS` by
+            :meth:`write_block` only (``/scene``: :class:`hybridtask.log.scene.SceneTopic`).
     """
 
     def __init__(
@@ -284,8 +286,10 @@ class McapLogWriter:
         library: str | None = None,
         chunk_size: int = 1024 * 1024,
         guard: Callable[[], None] | None = None,
+        extra_topics: Sequence[Topic] = (),
     ) -> None:
         self.path = Path(path)
+        self._topics = (*TOPICS, *extra_topics)
         self._joints = _names(joint_names, "joint_names")
         self._coords = _names(coordinate_names, "coordinate_names")
         self._active = _names(active_names, "active_names")
@@ -353,7 +357,7 @@ class McapLogWriter:
         own = OwnSchemas(coordinates=names.coordinates, active=names.active,
                          reaction=names.reaction, desired=names.desired, checks=names.checks)
         self._messages = []
-        for topic in TOPICS:
+        for topic in self._topics:
             message = topic.message_type(own)
             schema = foxglove.Schema(name=topic.schema, encoding="protobuf",
                                      data=file_descriptor_set(message))
@@ -413,6 +417,8 @@ class McapLogWriter:
         file itself (a full disk) is raised by the call that writes the block.
         """
         self._check_open()
+        if len(self._topics) > len(TOPICS):
+            raise ValueError("write_sample does not log the extra topics: use write_block")
         ns, error = self._times([t])
         if error is not None:
             raise error
@@ -476,6 +482,7 @@ class McapLogWriter:
         lambda_R: Any,
         desired: Any,
         checks: Any,
+        scene: Any = None,
     ) -> None:
         """Write N samples at simulated times ``t`` (N,) [s]: one message on every topic each.
 
@@ -483,9 +490,10 @@ class McapLogWriter:
         (N, frames, 3) [m] and ``frame_quaternions`` (N, frames, 4) xyzw of the frames given
         at construction; ``s``, ``sdot``, ``sddot`` (N, coordinates); ``wrench6`` (N, 6);
         ``lambda_A``, ``lambda_R`` (N, active), (N, reaction); ``desired``, ``checks``
-        (N, names) in the order of ``desired_names``, ``check_names``. The bytes are those
-        of :meth:`write_sample` called for each sample in turn; so is an error: the samples
-        before it are written, and neither the sample it names nor any after it.
+        (N, names) in the order of ``desired_names``, ``check_names``; ``scene`` (N, ·) the
+        numbers of the extra topics (:func:`hybridtask.log.scene.scene_doubles`). The bytes
+        are those of :meth:`write_sample` called for each sample in turn; so is an error: the
+        samples before it are written, and neither the sample it names nor any after it.
         """
         self._check_open()
         self._flush()
@@ -511,6 +519,12 @@ class McapLogWriter:
             desired=_rows(desired, (m, len(self._desired or ())), "desired"),
             checks=_rows(checks, (m, len(self._checks)), "checks"),
         )
+        if len(self._topics) > len(TOPICS):
+            if scene is None:
+                raise ValueError("scene: the extra topics' numbers are needed")
+            block.scene = _numbers(scene, "scene")
+            if block.scene.ndim != 2 or len(block.scene) != m:
+                raise ValueError(f"scene: expected an array of {m} rows, got {block.scene.shape}")
         self._write(times.tolist(), block)
 
     def _check_open(self) -> None:

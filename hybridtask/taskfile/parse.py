@@ -33,6 +33,8 @@ from hybridtask.taskfile.spec import (
     RedundancySpec,
     RobotSpec,
     Rotation,
+    ScenePrimitive,
+    SceneScale,
     SimulateSpec,
     Task,
     TaskSection,
@@ -256,7 +258,35 @@ class _Parser:
                          if isinstance(c, dict) and "unit" in c},
             column_locations={name: self.key_loc((*p, group, name)) for group in
                               ("active", "reaction") for name in data.get(group, {})},
+            scene=tuple(self.scene_primitive(i, item)
+                        for i, item in enumerate(data.get("scene", []))),
+            scene_scale=self.scene_scale(data.get("scene_scale", {})),
         )
+
+    def scene_primitive(self, i: int, data: dict[str, Any]) -> ScenePrimitive:
+        """``environment.scene[i]``: a shape drawn on ``/scene``."""
+        p: FieldPath = ("environment", "scene", i)
+        size = self.number.vector((*p, "size"), data.get("size", [0.1, 0.1, 0.1]), minimum=0.0)
+        color = self.number.vector((*p, "color"), data.get("color", [0.6, 0.6, 0.6, 1.0]),
+                                   minimum=0.0)
+        return ScenePrimitive(
+            shape=data["shape"],
+            position=tuple(self.expr((*p, "position", j), v)  # type: ignore[arg-type]
+                           for j, v in enumerate(data.get("position", [0, 0, 0]))),
+            rotation=tuple(Rotation(axis, self.expr((*p, "rotation", j, axis), angle))
+                           for j, item in enumerate(data.get("rotation", []))
+                           for axis, angle in item.items()),
+            size=size,  # type: ignore[arg-type]
+            color=color,  # type: ignore[arg-type]
+            location=self.key_loc(p))
+
+    def scene_scale(self, data: dict[str, Any]) -> SceneScale:
+        """``environment.scene_scale``: the arrows' lengths per N and per N·m [m/N, m/(N·m)]."""
+        p: FieldPath = ("environment", "scene_scale")
+        default = SceneScale()
+        return SceneScale(
+            force=self.number((*p, "force"), data.get("force", default.force), minimum=0.0),
+            torque=self.number((*p, "torque"), data.get("torque", default.torque), minimum=0.0))
 
     def optional_expr(self, path: FieldPath, value: Any) -> Expr | None:
         return None if value is None else self.expr(path, value)

@@ -24,6 +24,8 @@ __all__ = [
     "RedundancySpec",
     "RobotSpec",
     "Rotation",
+    "ScenePrimitive",
+    "SceneScale",
     "SimulateSpec",
     "Task",
     "TaskSection",
@@ -120,6 +122,27 @@ class PoseSpec:
 
 
 @dataclass(frozen=True)
+class ScenePrimitive:
+    """A shape drawn with the environment on ``/scene``: its pose in ``world`` (expressions in s
+    and the parameters), size [m] and colour (r, g, b, a in [0, 1])."""
+
+    shape: str  # cylinder | cube | arrow
+    position: tuple[Expr, Expr, Expr]
+    rotation: tuple[Rotation, ...]
+    size: tuple[float, float, float]
+    color: tuple[float, float, float, float]
+    location: Location
+
+
+@dataclass(frozen=True)
+class SceneScale:
+    """Lengths of the ``/scene`` arrows: force [m/N], torque [m/(N·m)]."""
+
+    force: float = 0.02
+    torque: float = 0.05
+
+
+@dataclass(frozen=True)
 class LagrangianSpec:
     """K_E(s_D, ṡ_D), P_E(s_D), R_E(s_D, ṡ_D) and extra generalized forces by coordinate."""
 
@@ -145,6 +168,8 @@ class EnvironmentSpec:
     location: Location
     force_units: dict[str, str] = field(default_factory=dict)  # given units: N | Nm, by column
     column_locations: dict[str, Location] = field(default_factory=dict, compare=False)
+    scene: tuple[ScenePrimitive, ...] = ()  # shapes drawn on /scene
+    scene_scale: SceneScale = SceneScale()
 
 
 @dataclass(frozen=True)
