@@ -28,6 +28,14 @@ environment:
   pose:
     position: ["x_h - l_h*sin(s_D)", "y_h + l_h*cos(s_D)", "z_h"]
     rotation: [{z: "s_D"}, {y: "pi/2"}]   # flange axis along +x of the door leaf
+  scene:                                  # drawn on /scene: door leaf, hinge, handle
+    - {shape: cube, position: ["x_h - 0.55*l_h*sin(s_D) + 0.04*cos(s_D)",
+                               "y_h + 0.55*l_h*cos(s_D) + 0.04*sin(s_D)", "z_h"],
+       rotation: [{z: "s_D"}], size: [0.02, 0.5, 0.6], color: [0.6, 0.45, 0.3, 0.6]}
+    - {shape: cylinder, position: ["x_h", "y_h", "z_h"], size: [0.03, 0.03, 0.6],
+       color: [0.3, 0.3, 0.3, 1]}
+    - {shape: cylinder, position: ["x_h - l_h*sin(s_D)", "y_h + l_h*cos(s_D)", "z_h"],
+       rotation: [{z: "s_D"}, {y: "pi/2"}], size: [0.02, 0.02, 0.05], color: [0.9, 0.6, 0.1, 1]}
   lagrangian:
     kinetic: "0.5*I_d*s_D_dot^2"
     potential: "0.5*k_c*(s_D - theta_0)^2"

@@ -27,6 +27,13 @@ environment:
   pose:
     position: ["x_0 - s_D", "y_0", "z_0"]
     rotation: [{y: "pi/2"}]  # flange axis along +x, into the handle
+  scene:                                  # drawn on /scene: drawer box, cabinet, handle
+    - {shape: cube, position: ["x_0 - s_D + 0.2", "y_0", "z_0"], size: [0.36, 0.3, 0.14],
+       color: [0.6, 0.45, 0.3, 0.8]}
+    - {shape: cube, position: ["x_0 + 0.21", "y_0", "z_0"], size: [0.4, 0.34, 0.2],
+       color: [0.5, 0.5, 0.55, 0.25]}
+    - {shape: cylinder, position: ["x_0 - s_D", "y_0", "z_0"], rotation: [{x: "pi/2"}],
+       size: [0.02, 0.02, 0.1], color: [0.9, 0.6, 0.1, 1]}
   lagrangian:
     kinetic: "0.5*m_d*s_D_dot^2"
     dissipation: "0.5*b_d*s_D_dot^2"

@@ -35,6 +35,12 @@ environment:
   pose:
     position: ["x_0 + x", "y_0 + y", "z_0 + z"]
     rotation: [{y: "pi/2"}, {x: "a"}, {y: "b"}, {z: "c"}]
+  scene:                                  # drawn on /scene: the body at C, its rest pose
+    - {shape: cube, position: ["x_0 + x", "y_0 + y", "z_0 + z"],
+       rotation: [{y: "pi/2"}, {x: "a"}, {y: "b"}, {z: "c"}], size: [0.08, 0.08, 0.08],
+       color: [0.2, 0.5, 0.8, 0.6]}
+    - {shape: cube, position: ["x_0", "y_0", "z_0"], rotation: [{y: "pi/2"}],
+       size: [0.08, 0.08, 0.08], color: [0.5, 0.5, 0.5, 0.2]}
   lagrangian:
     kinetic: "0.5*m*(x_dot^2 + y_dot^2 + z_dot^2) + 0.5*I*(a_dot^2 + b_dot^2 + c_dot^2 + 2*sin(b)*a_dot*c_dot)"
     potential: "0.5*k_t*(x^2 + y^2 + z^2) + 0.5*k_r*(a^2 + b^2 + c^2) + m*g*z"

@@ -29,6 +29,11 @@ environment:
   pose:                                   # (50), zxz Euler angles (0, beta, s_K3)
     position: ["s_K1", "y_A + s_K2*cos(beta) + s_D", "s_K2*sin(beta)"]
     rotation: [{z: 0}, {x: "beta"}, {z: "s_K3"}]
+  scene:                                  # drawn on /scene: the face (beta), the rail
+    - {shape: cube, position: ["0", "y_A + s_D + 0.1*cos(beta)", "0.1*sin(beta)"],
+       rotation: [{x: "beta"}], size: [0.3, 0.3, 0.01], color: [0.2, 0.5, 0.8, 0.6]}
+    - {shape: cube, position: ["0", "y_A", "-0.02"], size: [0.03, 0.6, 0.01],
+       color: [0.3, 0.3, 0.3, 1]}
   lagrangian:                             # (55)
     kinetic: "0.5*m*s_D_dot^2"
     potential: "0.5*k_E*s_D^2"

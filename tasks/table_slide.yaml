@@ -24,6 +24,9 @@ environment:
   pose:
     position: ["x", "y", "z_t"]
     rotation: [{z: "theta"}]
+  scene:                                  # drawn on /scene: the table top under C
+    - {shape: cube, position: ["x_0", "y_0", "z_t - 0.01"], size: [0.6, 0.6, 0.02],
+       color: [0.6, 0.45, 0.3, 0.7]}
   reaction:
     f_z: [0, 0, -1, 0, 0, 0]   # pressing down on the table [N]
     m_x: [0, 0, 0, 1, 0, 0]
