@@ -424,6 +424,24 @@ def inspect(
                                 "[bold red]failed: " + ", ".join(failed) + "[/]"))
 
 
+
+@app.command()
+def layout(
+    file: TaskFile,
+    output: Annotated[Path | None, typer.Option(
+        "-o", "--output", metavar="OUT.json", help="The layout file to write (default: the "
+        "task file with .layout.json instead of .yaml).")] = None,
+    force: Force = False,
+) -> None:
+    """Write a Foxglove layout for the task's logs: 3D scene (URDF, /scene), s, λ and u
+    plots, checks table. Import it in Foxglove (Layouts > Import from file)."""
+    from hybridtask.commands.layout import write_layout
+
+    out = output if output is not None else file.with_suffix(".layout.json")
+    written = _run(lambda: write_layout(file, out, force=force))
+    if written is not None:
+        _out().print(f"Foxglove layout written to {_text(written)}")
+
 def _assignments(items: list[str], option: str, json_out: bool) -> dict[str, float]:
     """``K=V`` strings into a mapping; a malformed one is an input error (exit 2)."""
     out: dict[str, float] = {}
