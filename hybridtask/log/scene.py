@@ -83,9 +83,10 @@ class SceneGeometry:
     def poses(self, s: Array) -> tuple[Array, Array]:
         """Positions (N, shapes, 3) [m] and rotations (N, shapes, 3, 3) at N samples of s."""
         n, k = len(s), len(self.scene.shapes)
-        out = np.asarray(self._fn.map(n)(np.asarray(s).T, self._p)).reshape(12, n, k, order="F")
-        return (np.moveaxis(out[:3], 0, 2),
-                np.moveaxis(out[3:], 0, 2).reshape(n, k, 3, 3, order="F"))
+        # the map's output: (12, k) a sample, the samples side by side
+        out = np.asarray(self._fn.map(n)(np.asarray(s).T, self._p)).reshape(12, k, n, order="F")
+        out = out.transpose(2, 1, 0)  # (n, k, 12)
+        return out[..., :3], out[..., 3:].reshape(n, k, 3, 3, order="F")
 
     def doubles(self, s: Array) -> Array:
         """The shapes' poses, (N, 7·shapes): position xyz [m], quaternion xyzw, shape by shape."""
