@@ -36,7 +36,7 @@ environment:
        size: [0.3, 0.3, 0.01], color: [0.55, 0.55, 0.6, 0.5]}
     - {shape: cube, position: ["-0.015", "y_A + 0.5*r*cos(s_D)", "z_A + 0.5*r*sin(s_D)"],
        rotation: [{x: "s_D"}], size: [0.02, 0.12, 0.02], color: [0.3, 0.3, 0.35, 1]}
-    - {shape: cylinder, position: ["0", "y_A + r*cos(s_D)", "z_A + r*sin(s_D)"],
+    - {shape: cylinder, position: [0, "y_A + cos(s_D)*r", "z_A + sin(s_D)*r"],
        rotation: [{y: "pi/2"}], size: [0.025, 0.025, 0.03], color: [0.9, 0.6, 0.1, 1]}
   lagrangian:                             # (45), with the typo g I_c m_c -> g l_c m_c
     kinetic: "0.5*I_c*s_D_dot^2"

@@ -33,7 +33,7 @@ environment:
        size: [0.015, 0.2, 0.015], color: [0.5, 0.1, 0.1, 1]}
     - {shape: cube, position: ["-0.01", "y_A", "z_A"], rotation: [{x: "s_D + pi/2"}],
        size: [0.015, 0.2, 0.015], color: [0.5, 0.1, 0.1, 1]}
-    - {shape: cylinder, position: ["0", "y_A + r*cos(s_D)", "z_A + r*sin(s_D)"],
+    - {shape: cylinder, position: [0, "y_A + cos(s_D)*r", "z_A + sin(s_D)*r"],
        rotation: [{y: "pi/2"}], size: [0.025, 0.025, 0.03], color: [0.9, 0.6, 0.1, 1]}
   lagrangian:
     kinetic: "0.5*I_c*s_D_dot^2"

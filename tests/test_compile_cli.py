@@ -43,7 +43,7 @@ TASKS = ROOT / "tasks"
 DATA = Path(__file__).resolve().parent / "data" / "compile_cli"
 BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
-          "/task/desired", "/checks")
+          "/task/desired", "/checks", "/scene")
 #: Tolerances relaxed for the 250 Hz copies of the built-in tasks (see the module docstring).
 RELAXED_AT_250_HZ = {"s_tracking_rad": 1e-4, "s_tracking_m": 1e-4,
                      "energy_balance_robot": 1e-5, "energy_balance_environment": 1e-5}
