@@ -27,6 +27,7 @@ from hybridtask.log.schemas import OwnSchemas
 from hybridtask.log.topics import Block, Names, Topic
 from hybridtask.log.wire import Layout
 from hybridtask.model import se3
+from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.environment import EnvironmentModel, elementary_rotation
 from hybridtask.taskfile.spec import SceneScale
 
@@ -77,15 +78,17 @@ class SceneGeometry:
             if ca.depends_on(pose, env.sdot_symbol):
                 raise TaskFileError(x.location, "a scene shape's pose must not depend on rates")
             outputs.append(pose)
-        self._fn = ca.Function("scene_poses", [env.s_symbol, env.p_symbol],
+        self._fn = ca.Function("scene_poses", [ca.vertcat(env.s_symbol, env.p_symbol)],
                                [ca.densify(ca.horzcat(*outputs)) if outputs else ca.SX(12, 0)])
+        self._batches: dict[int, BufferedFunction] = {}
 
     def poses(self, s: Array) -> tuple[Array, Array]:
         """Positions (N, shapes, 3) [m] and rotations (N, shapes, 3, 3) at N samples of s."""
         n, k = len(s), len(self.scene.shapes)
-        # the map's output: (12, k) a sample, the samples side by side
-        out = np.asarray(self._fn.map(n)(np.asarray(s).T, self._p)).reshape(12, k, n, order="F")
-        out = out.transpose(2, 1, 0)  # (n, k, 12)
+        if n not in self._batches:
+            self._batches[n] = BufferedFunction(self._fn.map(n))
+        x = np.vstack((np.asarray(s, dtype=float).T, np.repeat(self._p[:, None], n, axis=1)))
+        out = self._batches[n](x).reshape(n, k, 12)  # (12, k) column-major a sample
         return out[..., :3], out[..., 3:].reshape(n, k, 3, 3, order="F")
 
     def doubles(self, s: Array) -> Array:
