@@ -143,3 +143,21 @@ def test_layout_cli_output_rules(tmp_path: Path) -> None:
     assert written_by_hybridtask(other)
     result = runner.invoke(app, ["layout", str(CRANK), "-o", str(CRANK)])
     assert result.exit_code == 2
+
+
+@pytest.mark.parametrize(("old", "new", "field"), [
+    ("shape: cube", "shape: sphere", "environment.scene[1].shape"),
+    ("size: [0.02, 0.12, 0.02]", "size: [0.02, -0.12, 0.02]", "environment.scene[1].size"),
+    ('rotation: [{x: "s_D"}], size', 'rotation: [{x: "s_D_dot"}], size', "environment.scene[1]"),
+])
+def test_bad_scene_is_an_input_error_at_its_field(tmp_path: Path, old: str, new: str,
+                                                   field: str) -> None:
+    text = CRANK.read_text().replace("../../../tasks/robots/", f"{CRANK.parents[3]}/tasks/robots/")
+    assert text.count(old) == 1
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace(old, new))
+    result = CliRunner().invoke(app, ["validate", str(bad), "--json"])
+    assert result.exit_code == 2, result.output
+    error = json.loads(result.stdout)["error"]
+    assert error["file"].endswith("bad.yaml") and error["line"] is not None
+    assert (error["field"] or "").startswith(field), error

@@ -201,6 +201,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     start = time.perf_counter()
     task = source if isinstance(source, Task) else load_task(source)
     system = build_system(task)
+    scene_geometry(system.environment)  # its shapes refused before the run, log or none
     robot = system.robot
     profiles = retimed(task_profiles(task, system.environment), rate=rate)
     require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)

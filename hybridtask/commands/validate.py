@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hybridtask.errors import Location, NonFiniteError, SingularEnvironmentError, TaskFileError
+from hybridtask.log.scene import scene_geometry
 from hybridtask.model.constraints import ContactConstraints
 from hybridtask.model.coupled_kernels import CoupledKernels
 from hybridtask.model.environment import (
@@ -356,6 +357,7 @@ def validate_task(source: str | Path | Task, *, max_steps: int = MAX_STEPS,
     task = source if isinstance(source, Task) else load_task(source)
     system = build_system(task)
     env_model = system.environment
+    scene_geometry(env_model)  # the /scene shapes, refused as compile would
     profiles = task_profiles(task, env_model)
     require_work(profiles, 1, max_steps, task.task.timing_location)
     if path_rate is not None and not (math.isfinite(path_rate) and path_rate > 0):
