@@ -173,6 +173,9 @@ class SceneTopic(Topic):
         return stamp_size
 
     def doubles(self, block: Block) -> np.ndarray:
+        if block.scene.shape[1:] != (self.scene.width,):
+            raise ValueError(f"scene: expected {self.scene.width} numbers a sample, got an "
+                             f"array of shape {block.scene.shape}")
         return block.scene
 
     def layout(self, message: Descriptor, names: Names, block: Block,
