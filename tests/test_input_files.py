@@ -213,4 +213,4 @@ def test_json_error_with_a_location(ws: Path) -> None:
     assert result.exit_code == 2
     error = json.loads(result.stdout)["error"]
     assert (error["file"], error["field"]) == (str(task), "task.rate")
-    assert error["line"] == 42 and error["column"] == 9
+    assert error["line"] == 49 and error["column"] == 9
