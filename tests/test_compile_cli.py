@@ -43,7 +43,7 @@ TASKS = ROOT / "tasks"
 DATA = Path(__file__).resolve().parent / "data" / "compile_cli"
 BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
-          "/task/desired", "/checks")
+          "/task/desired", "/checks", "/scene")
 #: The topics of one message at t = 0.
 ONCE_TOPICS = ("/tf_static", "/robot_description", "/environment/description")
 #: Tolerances relaxed for the 250 Hz copies of the built-in tasks (see the module docstring).

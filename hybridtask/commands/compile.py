@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from hybridtask.commands.validate import DAMPING_HINT, damping_sample_ratio
 from hybridtask.log import McapLogWriter
 from hybridtask.log.ros2 import Ros2LogWriter, log_writer_class
+from hybridtask.log.scene import scene_doubles, scene_geometry, scene_topic
 from hybridtask.log.start import start_time_ns
 from hybridtask.model import se3
 from hybridtask.model.system import ContactSystem, build_system
@@ -216,6 +217,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
     start_ns = start_time_ns(start_time)
     task = source if isinstance(source, Task) else load_task(source)
     system = build_system(task)
+    scene_geometry(system.environment)  # its shapes refused before the run, log or none
     robot = system.robot
     profiles = retimed(task_profiles(task, system.environment), rate=rate)
     require_work(profiles, 1, max_steps, task.task.timing_location if rate is None else None)
@@ -291,7 +293,8 @@ def open_log(output: Output, system: ContactSystem, check_names: tuple[str, ...]
     descriptions = [("/robot_description", robot.urdf_text),
                     ("/environment/description", environment_description(task))]
     extra: dict[str, Any] = ({"robot_description": robot.urdf_text} if cls is Ros2LogWriter
-                             else {"descriptions": descriptions})
+                             else {"descriptions": descriptions,
+                                   "extra_topics": [scene_topic(env_model)]})
     writer = cls(
         output.path, guard=output.check, joint_names=robot.joint_names,
         coordinate_names=env_model.names,
@@ -374,4 +377,6 @@ def _write(writer: McapLogWriter, system: ContactSystem, block: CompiledBlock) -
         s=x["s"], sdot=x["sdot"], sddot=st["sddot"], wrench6=st["F"],
         lambda_A=st["lambda"][:, :d], lambda_R=st["lambda"][:, d:],
         desired=desired_rows(ref.s, ref.sdot, c["lambda_A"], ref.lambda_R),
-        checks=np.column_stack(list(block.checks.values())))
+        checks=np.column_stack(list(block.checks.values())),
+        scene=scene_doubles(scene_geometry(system.environment), system.task.environment
+                            .scene_scale, x["s"], c["env_position"], st["F"], c["F"]))
