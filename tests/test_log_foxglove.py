@@ -14,6 +14,7 @@ import pinocchio as pin
 import pytest
 from foxglove_schemas_protobuf.FrameTransforms_pb2 import FrameTransforms
 from foxglove_schemas_protobuf.JointStates_pb2 import JointStates
+from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from google.protobuf import json_format
 from mcap.reader import make_reader
 from typer.testing import CliRunner
@@ -157,6 +158,38 @@ def test_messages_match_foxglove_json_schemas(logs: dict[str, Path], topic: str,
         validator.validate(message)
         assert message.get("timestamp", message.get("transforms", [{}])[0].get(
             "timestamp"))["sec"] >= START_NS // 10**9
+
+
+def _foxglove_json(message: Any) -> Any:
+    """A protobuf message as Foxglove's JSON encoding of it: every field (defaults included),
+    times and durations as ``{sec, nsec}``, enums as numbers."""
+    if message.DESCRIPTOR.full_name in ("google.protobuf.Timestamp", "google.protobuf.Duration"):
+        return {"sec": message.seconds, "nsec": message.nanos}
+    out: dict[str, Any] = {}
+    for field in message.DESCRIPTOR.fields:
+        value = getattr(message, field.name)
+        repeated = field.is_repeated
+        if field.message_type is not None:
+            out[field.name] = ([_foxglove_json(v) for v in value] if repeated
+                               else _foxglove_json(value))
+        else:
+            out[field.name] = list(value) if repeated else value
+    return out
+
+
+def test_scene_messages_match_foxglove_s_json_schema(logs: dict[str, Path]) -> None:
+    """/scene against Foxglove's own SceneUpdate.json (vendored): arrows, cubes, cylinders."""
+    validator = jsonschema.Draft7Validator(json.loads((SCHEMAS / "SceneUpdate.json").read_text()))
+    with logs["shifted"].open("rb") as f:
+        records = [m.data for _, c, m in make_reader(f).iter_messages() if c.topic == "/scene"]
+    assert records
+    for data in [*records[:20], records[-1]]:
+        message = _foxglove_json(SceneUpdate.FromString(data))
+        validator.validate(message)
+        kinds = {kind for entity in message["entities"] for kind in ("arrows", "cubes",
+                                                                     "cylinders")
+                 if entity[kind]}
+        assert "arrows" in kinds and len(message["entities"]) >= 3
 
 
 def _keys(value: Any, prefix: str = "") -> list[str]:
