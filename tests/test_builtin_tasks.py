@@ -17,9 +17,11 @@ from conftest import BUILTIN_TASKS
 from hybridtask.commands.compile import compile_task
 from hybridtask.commands.simulate import SimulationOptions, resolved_options, simulate_task
 from hybridtask.commands.validate import validate_task
+from hybridtask.log import read_log
 from hybridtask.taskfile import load_task
 
 PATH_RATE = 200.0  # [Hz]
+ONCE = ("/tf_static", "/robot_description", "/environment/description")  # at t = 0
 
 
 def _failed(checks) -> list[str]:
@@ -35,6 +37,11 @@ def test_builtin_task_validates_compiles_and_simulates(path: Path, tmp_path: Pat
     log = tmp_path / f"{path.stem}.mcap"
     result = compile_task(task, log)
     assert result.passed, _failed(result.checks)
+    contents = read_log(log)  # every CRC checked; one message per sample on each topic
+    assert {t: n for t, n in contents.topics.items() if t not in ONCE} == {
+        t: result.samples for t in contents.topics if t not in ONCE}
+    assert all(contents.topics[t] == 1 for t in ONCE)
+    assert {path.name, task.robot.urdf.name} <= set(contents.attachments)
     simulation = simulate_task(task, SimulationOptions(torques=log))  # hybrid ignores torques
     assert simulation.passed, (simulation.controller, _failed(simulation.checks))
     assert simulation.controller == resolved_options(SimulationOptions(), task).controller

@@ -41,7 +41,6 @@ from hybridtask.taskfile import load_task
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ROOT / "tasks"
 DATA = Path(__file__).resolve().parent / "data" / "compile_cli"
-BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
 TOPICS = ("/joint_states", "/tf", "/environment/state", "/contact/wrench", "/contact/lambda",
           "/task/desired", "/checks", "/scene")
 #: The topics of one message at t = 0.
@@ -135,7 +134,14 @@ def short_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 # -- 1. every built-in task compiles to a complete log ---------------------------------------
 
 
-@pytest.mark.parametrize("task_file", BUILTIN_TASKS, ids=lambda p: p.stem)
+#: the log's structure, message by message, for one task of each kind: the crank, force mode,
+#: locked joints, an environment from a URDF with d = 2 (every built-in task's log is
+#: checked by its topic counts in tests/test_builtin_tasks.py)
+LOG_TASKS = [TASKS / f"{name}.yaml" for name in ("crank_free_knob", "drawer_friction",
+                                                 "crank_gripper_arm7", "door_lever")]
+
+
+@pytest.mark.parametrize("task_file", LOG_TASKS, ids=lambda p: p.stem)
 def test_builtin_task_compiles_to_a_complete_log(task_file: Path, tmp_path: Path) -> None:
     rate = 250
     source = relaxed_copy(task_file, tmp_path)

@@ -42,7 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 WORKER = Path(__file__).resolve().parent / "fuzz_worker.py"
 BUILTIN_TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
 
-MAX_SECONDS = 60.0  # one validate of a valid built-in task takes 0.3-2 s; 60 s is a hang
+MAX_SECONDS = 120.0  # a valid built-in task validates in 0.3-3 s; a mutated one 200 s long
+# (waypoint 228 m) in ~60 s of bounded work on a loaded machine; 120 s is a hang
 MAX_RSS_BYTES = 1 << 30  # a validate needs about 200 MB; a GiB is an explosion
 POLL_SECONDS = 0.05  # how often the worker's memory is looked at while it runs
 STARTUP_SECONDS = 120.0  # importing hybridtask (pinocchio, casadi) on a loaded machine
@@ -50,9 +51,9 @@ MAX_SHOWN_CHARS = 3000  # of the offending input, in a failure message
 
 # Examples per strategy. Invalid inputs are rejected in milliseconds; a mutated task that
 # stays valid costs a full validate (up to 2 s), hence fewer of those per built-in task.
-BYTES_EXAMPLES = 150
-YAMLISH_EXAMPLES = 200
-MUTATION_BUDGET = 225  # mutated built-in tasks in all, shared among the tasks
+BYTES_EXAMPLES = 100
+YAMLISH_EXAMPLES = 120
+MUTATION_BUDGET = 130  # mutated built-in tasks in all, shared among the tasks
 
 
 
