@@ -234,8 +234,11 @@ def check(worker: Worker, sandbox: Path, data: bytes, json_out: bool = False) ->
     target.write_bytes(data)
     saved = worker.failures / f"{hashlib.sha1(data).hexdigest()[:12]}.yaml"
     about = shown(data, saved)
-    # the robot's path by compile's loop at a coarse rate: the inputs, not the loop, are fuzzed
-    args = ["validate", *(["--json"] if json_out else []), "--path-rate", "20", str(target)]
+    # the robot's path by compile's loop at a coarse rate, and at most 20,000 samples (a task
+    # stretched to minutes by a mutated waypoint is refused at once): the inputs are fuzzed,
+    # not the loop's length
+    args = ["validate", *(["--json"] if json_out else []), "--path-rate", "20",
+            "--max-steps", "20000", str(target)]
     try:
         answer = worker.validate(args, about)
     except AssertionError:
