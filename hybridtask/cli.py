@@ -240,6 +240,10 @@ _FORCE_HELP = ("Replace an existing output that hybridtask did not write (never 
 TaskFile = Annotated[Path, typer.Argument(metavar="FILE", help="The task file (YAML).")]
 MaxSteps = Annotated[int, typer.Option("--max-steps", metavar="N", help=_MAX_STEPS_HELP)]
 Force = Annotated[bool, typer.Option("--force", help=_FORCE_HELP)]
+LogProfile = Annotated[str, typer.Option("--profile", metavar="foxglove|ros2",
+                                        help=_PROFILE_HELP)]
+StartTime = Annotated[str | None, typer.Option("--start-time", metavar="ISO8601|now",
+                                               help=_START_HELP)]
 
 
 @app.command()
@@ -332,10 +336,8 @@ def compile_cmd(
         "--rate", metavar="HZ", help="Sample rate [Hz] (default: the task's).")] = None,
     force: Force = False,
     max_steps: MaxSteps = MAX_STEPS,
-    profile: Annotated[str, typer.Option("--profile", metavar="foxglove|ros2",
-                                         help=_PROFILE_HELP)] = "foxglove",
-    start_time: Annotated[str | None, typer.Option("--start-time", metavar="ISO8601|now",
-                                                   help=_START_HELP)] = None,
+    profile: LogProfile = "foxglove",
+    start_time: StartTime = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Compile a task into joint torques by hybrid inverse dynamics; write them to MCAP.
@@ -504,10 +506,8 @@ def simulate(
         "beside the task; /dev/null: none).")] = None,
     force: Force = False,
     max_steps: MaxSteps = MAX_STEPS,
-    profile: Annotated[str, typer.Option("--profile", metavar="foxglove|ros2",
-                                         help=_PROFILE_HELP)] = "foxglove",
-    start_time: Annotated[str | None, typer.Option("--start-time", metavar="ISO8601|now",
-                                                   help=_START_HELP)] = None,
+    profile: LogProfile = "foxglove",
+    start_time: StartTime = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Simulate the coupled system under a controller; write a report, a summary and MCAP."""
