@@ -2,7 +2,8 @@
 
 For each task it measures, in one run:
 
-- compile throughput [samples/s]: ``compile_task`` without output and with the MCAP log
+- compile throughput [samples/s], best of ``--rounds`` rounds over all tasks in turn:
+  ``compile_task`` without output and with the MCAP log
   written to a temporary folder, end to end (setup included) and per sample in the steady
   state (between the first and the last progress callback);
 - the Python-call floor per sample: 5 × (one ``RobotModel.terms(q, q̇)`` — Pinocchio's
@@ -214,15 +215,33 @@ def memory(path: Path, factor: float, rate: float, trace: bool) -> dict[str, Any
     return dict(json.loads(run.stdout.strip().splitlines()[-1]))
 
 
-def bench_task(path: Path, repeats: int) -> dict[str, Any]:
+def bench_tasks(files: Sequence[Path], repeats: int, rounds: int) -> list[dict[str, Any]]:
+    """Every task's rates, best of ``rounds`` rounds over all tasks in turn (so a slower
+    spell of a shared machine falls on every task alike), then its floor."""
+    first = {}
+    for f in files:  # the first compile: kernels built (or read from gcc's disk cache)
+        start = time.perf_counter()
+        compile_task(f, None)
+        first[f] = time.perf_counter() - start
+    runs: dict[Path, dict[str, list[dict[str, Any]]]] = {
+        f: {"no_output": [], "mcap": []} for f in files}
     with tempfile.TemporaryDirectory() as folder:
-        log = Path(folder) / f"{path.stem}.mcap"
-        no_output = time_compile(path, None)
-        with_mcap = time_compile(path, log)
-        fl = floor(path, log, repeats)
-    return {"task": path.stem, "no_output": no_output, "mcap": with_mcap, "floor": fl,
-            "ratio_no_output": no_output["steady_us_per_sample"] / fl["floor_us"],
-            "ratio_mcap": with_mcap["steady_us_per_sample"] / fl["floor_us"]}
+        for k in range(rounds):
+            print(f"round {k + 1}/{rounds} …", file=sys.stderr, flush=True)
+            for f in files:
+                log = Path(folder) / f"{f.stem}.mcap"
+                runs[f]["no_output"].append(time_compile(f, None))
+                runs[f]["mcap"].append(time_compile(f, log))
+        out = []
+        for f in files:
+            best = {kind: min(r, key=lambda x: x["steady_us_per_sample"])
+                    for kind, r in runs[f].items()}
+            fl = floor(f, Path(folder) / f"{f.stem}.mcap", repeats)
+            out.append({"task": f.stem, "first_compile_seconds": first[f], **best, "floor": fl,
+                        "ratio_no_output": best["no_output"]["steady_us_per_sample"]
+                        / fl["floor_us"],
+                        "ratio_mcap": best["mcap"]["steady_us_per_sample"] / fl["floor_us"]})
+    return out
 
 
 def _table(head: Sequence[str], sub: Sequence[str], rows: list[Sequence[str]]) -> list[str]:
@@ -233,6 +252,50 @@ def _table(head: Sequence[str], sub: Sequence[str], rows: list[Sequence[str]]) -
                          for i, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip()
 
     return [fmt(head), fmt(sub), "  ".join("-" * w for w in widths), *map(fmt, rows)]
+
+
+CRANK = "crank_free_knob"
+
+
+def _to_crank(r: dict[str, Any], results: list[dict[str, Any]]) -> tuple[float, float]:
+    """The task's steady µs per sample over the crank's (no output, MCAP); NaN without it."""
+    crank = next((c for c in results if c["task"] == CRANK), None)
+    if crank is None:
+        return (float("nan"), float("nan"))
+    return tuple(r[k]["steady_us_per_sample"] / crank[k]["steady_us_per_sample"]
+                 for k in ("no_output", "mcap"))  # type: ignore[return-value]
+
+
+def targets(results: list[dict[str, Any]], hour: dict[str, Any] | None) -> list[str]:
+    """Issue 8's targets, each with its figure from this run and a verdict."""
+    crank = next((c for c in results if c["task"] == CRANK), None)
+    rows: list[tuple[str, str, bool]] = []
+    if crank is not None:
+        mcap, no = crank["mcap"], crank["no_output"]
+        rows += [
+            (f"{CRANK} with the MCAP log ≥ 20,000 samples/s",
+             f"{mcap['steady_samples_per_second']:,.0f}", mcap["steady_samples_per_second"]
+             >= 20_000),
+            (f"{CRANK} without the log ≥ 40,000 samples/s",
+             f"{no['steady_samples_per_second']:,.0f}", no["steady_samples_per_second"]
+             >= 40_000),
+            (f"{CRANK} with the log ≤ 1.0 × the Python-call floor", f"{crank['ratio_mcap']:.2f}",
+             crank["ratio_mcap"] <= 1.0)]
+        worst = max(results, key=lambda r: max(_to_crank(r, results)))
+        ratio = max(_to_crank(worst, results))
+        rows.append(("every built-in task ≤ 1.5 × the crank's µs/sample",
+                     f"{ratio:.2f} ({worst['task']})", ratio <= 1.5))
+    if hour is not None and "error" not in hour:
+        rows += [("one hour at 1 kHz with the log ≤ 240 s", f"{hour['elapsed']:.0f} s",
+                  hour["elapsed"] <= 240),
+                 ("its peak RSS ≤ 300 MiB", f"{hour['rss_peak_kib'] / 1024:.0f} MiB",
+                  hour["rss_peak_kib"] / 1024 <= 300)]
+    if not rows:
+        return []
+    width = max(len(r[0]) for r in rows)
+    return ["", "targets (this run):"] + [
+        f"  {'met' if ok else 'MISSED':6s} {name.ljust(width)}  {figure}" for name, figure, ok
+        in rows]
 
 
 def _mib(kib: float | None) -> str:
@@ -251,18 +314,21 @@ def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                      f"{no['steady_us_per_sample']:.0f}", f"{mc['steady_us_per_sample']:.0f}",
                      f"{fl['floor_us']:.1f}", f"{fl['robot_terms_us']:.1f}",
                      f"{fl['environment_terms_us']:.1f}", f"{fl['solve_6x6_us']:.1f}",
-                     f"{r['ratio_no_output']:.1f}", f"{r['ratio_mcap']:.1f}"))
+                     f"{r['ratio_no_output']:.1f}", f"{r['ratio_mcap']:.1f}",
+                     *(f"{x:.2f}" for x in _to_crank(r, results))))
     lines += _table(
         ("task", "samples", "rate", "samples/s", "samples/s", "µs/sample", "µs/sample",
-         "floor", "robot", "env", "solve", "ratio", "ratio"),
+         "floor", "robot", "env", "solve", "ratio", "ratio", "× crank", "× crank"),
         ("", "", "[Hz]", "no output", "MCAP", "no output", "MCAP", "[µs]", "[µs]", "[µs]",
-         "[µs]", "no output", "MCAP"), rows)
+         "[µs]", "no output", "MCAP", "no output", "MCAP"), rows)
     lines += ["", "samples/s: end to end (setup included). µs/sample: steady state, between "
               "the first and the last sample.",
               "floor: 5 × (RobotModel.terms — Pinocchio's computeAllTerms, frame Jacobian "
               "and classical J̇q̇ — + one 6×6 np.linalg.solve), the law's evaluation and the "
               f"RK4 step's four, called from Python ({meta['repeats']} repetitions at states "
-              "of the task); ratio = µs/sample / floor. robot, env, solve: one call each."]
+              "of the task); ratio = µs/sample / floor. robot, env, solve: one call each.",
+              f"× crank: µs/sample / crank_free_knob's. Best of {meta['rounds']} rounds over "
+              "all tasks in turn."]
     mem_rows: list[Sequence[str]] = []
     for r in results:
         m = r.get("memory")
@@ -303,6 +369,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="rate of the memory runs [Hz] (default 250; 0: the task's)")
     parser.add_argument("--repeats", type=int, default=2000,
                         help="repetitions of the floor timing (default 2000, at least 2000)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="timing rounds over all tasks in turn; the best is kept (3)")
     parser.add_argument("--jobs", type=int, default=2,
                         help="memory subprocesses run in parallel (default 2)")
     parser.add_argument("--no-memory", action="store_true", help="skip the memory runs")
@@ -318,10 +386,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for f in files:  # fail early on a bad task file, not after minutes of timing
         load_task(f)
 
-    results = []
-    for f in files:
-        print(f"timing {f.stem} …", file=sys.stderr, flush=True)
-        results.append(bench_task(f, repeats))
+    results = bench_tasks(files, repeats, max(args.rounds, 1))
     if not args.no_memory:
         print(f"memory runs ({len(files) * 2} subprocesses, {args.jobs} at a time) …",
               file=sys.stderr, flush=True)
@@ -345,6 +410,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     meta = {"hybridtask": __version__, "python": platform.python_version(),
             "numpy": np.__version__, "pinocchio": pinocchio.__version__,
             "cpus": os.cpu_count(), "repeats": repeats, "long_factor": args.long_factor,
+            "rounds": max(args.rounds, 1),
             "memory_rate": (f"{args.memory_rate:g} Hz" if args.memory_rate > 0
                             else "the task's rate")}
     if args.json:
@@ -361,6 +427,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"({hour['mcap_bytes'] / 3600 / 1e3:.0f} kB per task second)"))
             if "error" in hour:
                 print(f"\none-hour compile failed: {hour['error']}")
+        print("\n".join(targets(results, hour)))
     return 0
 
 
