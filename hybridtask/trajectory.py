@@ -2,28 +2,32 @@
 
 :class:`Trajectory` has one row per sample: t, q, q̇, q̈, u, s, ṡ, s̈, λ_A, λ_R, F and every
 per-sample check, with the names of the joints, coordinates and force components. Compile
-builds it from its blocks (:meth:`Trajectory.from_blocks`, ``compile_task(...,
-arrays=True)``); :func:`read_trajectory` reads the same arrays back from a log, and
+(``compile_task(..., arrays=True)``) and simulate build it from their blocks, in one place
+(:class:`TrajectoryRows`); :func:`read_trajectory` reads the same arrays back from a log, and
 :meth:`Trajectory.columns` flattens them into named columns with their units for export.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
-    from hybridtask.run.blocks import CompiledBlock
 
-__all__ = ["Trajectory", "read_trajectory", "units"]
+__all__ = ["ARRAYS", "RunBlock", "Trajectory", "TrajectoryRows", "json_ready", "read_trajectory",
+           "units"]
 
 Array = NDArray[np.float64]
+
+#: the arrays of a :class:`Trajectory`, one row per sample (and its ``checks``)
+ARRAYS = ("t", "q", "qdot", "qddot", "u", "s", "sdot", "sddot", "lambda_A", "lambda_R", "F")
 
 
 @dataclass(frozen=True)
@@ -53,37 +57,31 @@ class Trajectory:
     def __len__(self) -> int:
         return len(self.t)
 
+    @property
+    def lam(self) -> Array:
+        """(N, d + 6 − e) λ_A then λ_R [N or N·m], in the order of :attr:`force_names`."""
+        return np.hstack((self.lambda_A, self.lambda_R))
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """The names of the force components, λ_A then λ_R."""
+        return (*self.active_names, *self.reaction_names)
+
     @classmethod
-    def from_blocks(cls, blocks: Iterable[CompiledBlock], system: ContactSystem
-                    ) -> Trajectory:
-        """The trajectory of compile's blocks, in order."""
-        parts = list(blocks)
-        env = system.environment
-        d = env.d
-
-        def stack(get: Any) -> Array:
-            return np.concatenate([get(b) for b in parts]) if parts else np.zeros(0)
-
-        lam = stack(lambda b: b.step["lambda"])
-        names = list(parts[0].checks) if parts else []
-        return cls(
-            t=stack(lambda b: b.t), q=stack(lambda b: b.start["q"]),
-            qdot=stack(lambda b: b.start["qdot"]), qddot=stack(lambda b: b.step["qddot"]),
-            u=stack(lambda b: b.u), s=stack(lambda b: b.start["s"]),
-            sdot=stack(lambda b: b.start["sdot"]), sddot=stack(lambda b: b.step["sddot"]),
-            lambda_A=lam[:, :d], lambda_R=lam[:, d:], F=stack(lambda b: b.step["F"]),
-            checks={name: stack(lambda b, n=name: b.checks[n]) for name in names},
-            joint_names=system.robot.joint_names, **units(system), coordinate_names=env.names,
-            active_names=env.active_names,
-            reaction_names=env.reaction_names)
+    def from_blocks(cls, blocks: Iterable[RunBlock], system: ContactSystem) -> Trajectory:
+        """The trajectory of a run's blocks, in order (:class:`TrajectoryRows`)."""
+        rows = TrajectoryRows()
+        for block in blocks:
+            rows.add(block)
+        return rows.trajectory(system)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready: the arrays as nested lists, with the names."""
+        """JSON-ready (also with ``allow_nan=False``): the arrays as nested lists, a
+        non-finite number as its string ("nan", "inf", "-inf"), with the names."""
         out: dict[str, Any] = {}
-        for name in ("t", "q", "qdot", "qddot", "u", "s", "sdot", "sddot", "lambda_A",
-                     "lambda_R", "F"):
-            out[name] = getattr(self, name).tolist()
-        out["checks"] = {k: v.tolist() for k, v in self.checks.items()}
+        for name in ARRAYS:
+            out[name] = json_ready(getattr(self, name))
+        out["checks"] = {k: json_ready(v) for k, v in self.checks.items()}
         for name in ("joint_names", "joint_units", "coordinate_names", "coordinate_units",
                      "active_names", "reaction_names", "force_units"):
             out[name] = list(getattr(self, name))
@@ -131,6 +129,82 @@ def units(system: ContactSystem) -> dict[str, tuple[str, ...]]:
     return {"joint_units": joints,
             "coordinate_units": coordinate_units(system.task.environment),
             "force_units": tuple("N·m" if unit == "Nm" else unit for unit in forces)}
+
+
+class RunBlock(Protocol):
+    """A block of a run's samples, compile's or simulate's (one row per sample)."""
+
+    @property
+    def t(self) -> Array: ...
+    start: dict[str, Array]  # q, qdot, s, sdot at each sample
+    step: dict[str, Array]  # qddot, sddot, lambda (λ_A; λ_R), F at each sample
+    u: Array
+    checks: dict[str, Array]  # each per-sample check's value at each row
+
+
+#: (the array's name, where a block has it) of every array of a :class:`Trajectory` but λ
+_SOURCES = (("t", None), ("q", "start"), ("qdot", "start"), ("qddot", "step"), ("u", None),
+            ("s", "start"), ("sdot", "start"), ("sddot", "step"), ("lambda", "step"),
+            ("F", "step"))
+
+
+class TrajectoryRows:
+    """The rows of a run's blocks, kept for its :class:`Trajectory`: an observer of the run
+    (compile's and simulate's). Keeps only the trajectory's arrays, not the blocks."""
+
+    def __init__(self) -> None:
+        self.parts: dict[str, list[Array]] = {name: [] for name, _ in _SOURCES}
+        self.checks: dict[str, list[Array]] = {}
+
+    def add(self, block: RunBlock) -> None:
+        for name, where in _SOURCES:
+            self.parts[name].append(getattr(block, name) if where is None
+                                    else getattr(block, where)[name])
+        for name, values in block.checks.items():
+            self.checks.setdefault(name, []).append(values)
+
+    def trajectory(self, system: ContactSystem) -> Trajectory:
+        """The rows kept, as the trajectory of ``system``."""
+        env, n = system.environment, system.robot.n
+        widths = {"t": 0, "q": n, "qdot": n, "qddot": n, "u": n, "s": env.e, "sdot": env.e,
+                  "sddot": env.e, "lambda": env.d + 6 - env.e, "F": 6}
+
+        def stack(name: str) -> Array:
+            parts = self.parts[name]
+            if parts:
+                return np.concatenate(parts)
+            return np.zeros((0, widths[name]) if widths[name] else 0)
+
+        lam = stack("lambda")
+        return Trajectory(
+            t=stack("t"), q=stack("q"), qdot=stack("qdot"), qddot=stack("qddot"), u=stack("u"),
+            s=stack("s"), sdot=stack("sdot"), sddot=stack("sddot"), lambda_A=lam[:, :env.d],
+            lambda_R=lam[:, env.d:], F=stack("F"),
+            checks={name: np.concatenate(parts) for name, parts in self.checks.items()},
+            joint_names=system.robot.joint_names, **units(system), coordinate_names=env.names,
+            active_names=env.active_names, reaction_names=env.reaction_names)
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` for :func:`json.dumps` with ``allow_nan=False``: arrays as nested lists,
+    mappings and sequences item by item, a non-finite number as its string ("nan", "inf",
+    "-inf"), numpy scalars as Python numbers."""
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f" and not np.isfinite(value).all():
+            shown = value.astype(object)
+            bad = ~np.isfinite(value)
+            shown[bad] = [str(float(x)) for x in value[bad]]
+            return shown.tolist()
+        return value.tolist()
+    if isinstance(value, Mapping):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
 
 
 def _names(message: Mapping[str, Any], key: str) -> tuple[str, ...]:

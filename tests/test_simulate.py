@@ -415,7 +415,7 @@ def test_energy_balance_nominal(convergence: Convergence) -> None:
     MEASURED["4. energy_balance_environment by rate"] = env_by_rate
     assert env_by_rate[250] >= 2**3 * env_by_rate[500]
     # The balance holds along the run, not only at its end.
-    scale = float(r.extra["energy_scale"])
+    scale = r.energy_scale
     assert np.max(np.abs(r.energy_residual[:, 1])) / scale <= 1e-6
     assert np.max(np.abs(r.energy_residual[:, 0])) / (scale + abs(w_in)) <= 1e-6
 

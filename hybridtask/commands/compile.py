@@ -53,7 +53,7 @@ from hybridtask.run.sample_checks import SAMPLE_CHECKS, check_context
 from hybridtask.run.state import State
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
-from hybridtask.trajectory import Trajectory, units
+from hybridtask.trajectory import Trajectory, TrajectoryRows, units
 
 __all__ = [
     "CompileResult",
@@ -185,16 +185,6 @@ class _CompileRun:
         self.tracker.update("compile_completed", 0.0, stop.t, stop.reason)
 
 
-class _Kept:
-    """Keeps every block, for the result's arrays (``compile_task(..., arrays=True)``)."""
-
-    def __init__(self) -> None:
-        self.blocks: list[CompiledBlock] = []
-
-    def add(self, block: CompiledBlock) -> None:
-        self.blocks.append(block)
-
-
 def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
                  rate: float | None = None, objective: str | None = None,
                  force: bool = False, max_steps: int = MAX_STEPS,
@@ -232,7 +222,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
         # non-finite values are detected and reported as failed checks, not warned about
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
             try:
-                kept = _Kept()
+                kept = TrajectoryRows()
                 run_blocks(compile_blocks(system, profiles, objective=objective),
                            [run, kept] if arrays else [run], profiles.samples, progress)
                 run.completed()
@@ -244,7 +234,7 @@ def compile_task(source: str | Path | Task, output: str | Path | None = None, *,
             joint_names=robot.joint_names, peak_torque=run.peak, peak_torque_time=run.peak_t,
             effort_limit=robot.effort_limit.copy(), checks=run.tracker.results(),
             elapsed=time.perf_counter() - start, units=units(system),
-            trajectory=Trajectory.from_blocks(kept.blocks, system) if arrays else None)
+            trajectory=kept.trajectory(system) if arrays else None)
         if run.writer is not None:
             run.writer.close({**result.reproducible_dict(),
                               "input_sha256": source_sha256(task.source)})

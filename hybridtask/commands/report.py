@@ -163,9 +163,8 @@ def summary_of(r: SimulationResult) -> dict[str, object]:
     peaks = np.max(np.abs(r.u), axis=0) if len(r.u) else np.zeros(len(r.joint_names))
     changed: dict[str, float] = {k: v for k, v in r.parameters.items()
                                  if r.nominal_parameters.get(k) != v}
-    damping = r.extra.get("robot_damping_scale", 1.0)
-    if damping != 1.0:
-        changed["robot_damping_scale"] = float(damping)  # type: ignore[arg-type]
+    if r.robot_damping_scale != 1.0:
+        changed["robot_damping_scale"] = float(r.robot_damping_scale)
     return {
         "hybridtask": __version__, "task": r.task, "controller": r.controller,
         "passed": r.passed, "duration": float(r.t[-1]) if len(r.t) else 0.0,

@@ -68,6 +68,7 @@ from hybridtask.run.state import State
 from hybridtask.run.step_kernels import SampleKernels
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
+from hybridtask.trajectory import Trajectory, TrajectoryRows, json_ready, units
 
 __all__ = [
     "CONTROLLERS",
@@ -104,38 +105,103 @@ class SimulationOptions:
     max_steps: int = MAX_STEPS  # samples × substeps a run may take
 
 
-@dataclass
+@dataclass(frozen=True)
 class SimulationResult:
-    """Time series at the control rate, the checks and the summary of a simulation."""
+    """The plant's samples at the control rate, the checks and the summary of a simulation.
+
+    :attr:`trajectory` holds the named arrays (the same class as compile's and
+    :func:`hybridtask.read_log`'s): t, q, qdot, qddot, u, s, sdot, sddot, lambda_A,
+    lambda_R, F and every per-sample check (``trajectory.checks[name]``, (N,)), whose worst
+    values are :attr:`checks`. The arrays are also attributes here (``result.u``);
+    ``result.lam`` is λ_A then λ_R.
+    """
 
     task: str
     controller: str
-    t: Array
-    s: Array  # (N, e)
-    s_des: Array
-    sdot: Array
-    lam: Array  # (N, d + 6 − e): λ_A then λ_R of the plant's actual wrench
-    lam_des: Array  # desired (profiles; λ_A of motion-driven coordinates: NaN)
-    u: Array  # (N, n)
-    q: Array
-    qdot: Array
-    F: Array  # (N, 6)
-    coupling: Array  # (N,) coupling residual before drift control
-    energy: Array  # (N, 4): cumulative input, robot damping, contact, environment dissipation
-    energy_residual: Array  # (N, 2): robot, environment balance residuals [J]
-    checks: list[CheckResult]
-    coordinate_names: tuple[str, ...]
-    force_names: tuple[str, ...]
-    motion_driven: NDArray[np.bool_]  # per coordinate in s
+    trajectory: Trajectory
+    s_des: Array  # (N, e) desired s [rad or m]
+    lam_des: Array  # (N, d + 6 − e) desired λ_A, λ_R (λ_A of motion-driven coordinates: NaN)
+    energy: Array  # (N, 4) cumulative input, robot damping, contact, environment dissipation [J]
+    energy_residual: Array  # (N, 2) robot, environment balance residuals [J]
+    energy_scale: float  # ∫|vᵀF| [J] (at least 1e-12): the environment balance's scale
+    checks: tuple[CheckResult, ...]
+    motion_driven: NDArray[np.bool_]  # per coordinate of s
     force_driven: NDArray[np.bool_]  # per λ component
-    joint_names: tuple[str, ...]
-    effort_limit: Array
-    parameters: dict[str, float]
-    nominal_parameters: dict[str, float]
-    elapsed: float
+    effort_limit: Array  # per joint [N·m or N]
+    parameters: dict[str, float]  # the plant's
+    nominal_parameters: dict[str, float]  # the task's (the controller's model)
+    robot_damping_scale: float  # plant joint damping = nominal × this
+    elapsed: float  # wall time [s]
     substeps: int
-    rate: float
-    extra: dict[str, object] = field(default_factory=dict)
+    rate: float  # [Hz]
+
+    @property
+    def t(self) -> Array:
+        """(N,) [s]"""
+        return self.trajectory.t
+
+    @property
+    def q(self) -> Array:
+        """(N, n) joint positions [rad or m]"""
+        return self.trajectory.q
+
+    @property
+    def qdot(self) -> Array:
+        """(N, n) [rad/s or m/s]"""
+        return self.trajectory.qdot
+
+    @property
+    def qddot(self) -> Array:
+        """(N, n) [rad/s² or m/s²]"""
+        return self.trajectory.qddot
+
+    @property
+    def u(self) -> Array:
+        """(N, n) joint torques held over the period after each sample [N·m or N]"""
+        return self.trajectory.u
+
+    @property
+    def s(self) -> Array:
+        """(N, e) environment coordinates (s_K, s_D) [rad or m]"""
+        return self.trajectory.s
+
+    @property
+    def sdot(self) -> Array:
+        """(N, e) [rad/s or m/s]"""
+        return self.trajectory.sdot
+
+    @property
+    def sddot(self) -> Array:
+        """(N, e) [rad/s² or m/s²]"""
+        return self.trajectory.sddot
+
+    @property
+    def lam(self) -> Array:
+        """(N, d + 6 − e) λ_A then λ_R of the plant's actual wrench [N or N·m]"""
+        return self.trajectory.lam
+
+    @property
+    def F(self) -> Array:
+        """(N, 6) wrench on the environment: force [N], torque [N·m]"""
+        return self.trajectory.F
+
+    @property
+    def coupling(self) -> Array:
+        """(N,) coupling residual each step left, before drift control [m, rad]"""
+        return self.trajectory.checks["coupling_residual"]
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.trajectory.joint_names
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        return self.trajectory.coordinate_names
+
+    @property
+    def force_names(self) -> tuple[str, ...]:
+        """λ_A then λ_R"""
+        return self.trajectory.force_names
 
     @property
     def passed(self) -> bool:
@@ -143,19 +209,48 @@ class SimulationResult:
         return all(c.passed for c in self.checks)
 
     def tracking(self) -> dict[str, dict[str, float]]:
-        """Max and RMS tracking error per driven coordinate and force component."""
+        """Max and RMS tracking error per driven coordinate and force component, in its unit
+        (:meth:`tracking_units`)."""
         out: dict[str, dict[str, float]] = {}
+        for name, err in self.tracking_errors().items():
+            out[name] = {"max": float(np.max(np.abs(err))) if len(err) else 0.0,
+                         "rms": float(np.sqrt(np.mean(err**2))) if len(err) else 0.0}
+        return out
+
+    def tracking_errors(self) -> dict[str, Array]:
+        """s − s_des of every motion-driven coordinate and λ − λ_des of every force-driven
+        component, (N,) each, by name."""
+        out: dict[str, Array] = {}
         for j, name in enumerate(self.coordinate_names):
             if self.motion_driven[j]:
-                err = self.s[:, j] - self.s_des[:, j]
-                out[name] = {"max": float(np.max(np.abs(err))),
-                             "rms": float(np.sqrt(np.mean(err**2)))}
+                out[name] = self.s[:, j] - self.s_des[:, j]
+        lam = self.lam
         for j, name in enumerate(self.force_names):
             if self.force_driven[j]:
-                err = self.lam[:, j] - self.lam_des[:, j]
-                out[name] = {"max": float(np.max(np.abs(err))),
-                             "rms": float(np.sqrt(np.mean(err**2)))}
+                out[name] = lam[:, j] - self.lam_des[:, j]
         return out
+
+    def tracking_units(self) -> dict[str, str]:
+        """The unit of each tracking error ("rad", "m", "N", "N·m"), by name."""
+        traj = self.trajectory
+        units = dict(zip(traj.coordinate_names, traj.coordinate_units, strict=True))
+        units.update(zip(traj.force_names, traj.force_units, strict=True))
+        return {name: units[name] for name in self.tracking_errors()}
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready (also with ``allow_nan=False``: a non-finite number as its string):
+        the figures, the checks, the tracking errors and every array."""
+        return json_ready({
+            "task": self.task, "controller": self.controller, "passed": self.passed,
+            "rate": self.rate, "substeps": self.substeps, "elapsed": self.elapsed,
+            "parameters": self.parameters, "nominal_parameters": self.nominal_parameters,
+            "robot_damping_scale": self.robot_damping_scale, "energy_scale": self.energy_scale,
+            "effort_limit": self.effort_limit, "motion_driven": self.motion_driven,
+            "force_driven": self.force_driven, "checks": [c.to_dict() for c in self.checks],
+            "tracking": self.tracking(), "tracking_units": self.tracking_units(),
+            "trajectory": self.trajectory.to_dict(), "s_des": self.s_des,
+            "lambda_des": self.lam_des, "energy": self.energy,
+            "energy_residual": self.energy_residual})
 
 
 def resolved_options(options: SimulationOptions, task: Task) -> SimulationOptions:
@@ -349,23 +444,21 @@ class _Series:
     """The time series of a simulation (:class:`SimulationResult`'s arrays), its checks and
     its energy account: an observer of the run's blocks."""
 
-    KEYS = ("t", "s", "s_des", "sdot", "lam", "lam_des", "u", "q", "qdot", "F", "coupling",
-            "energy", "energy_residual")
+    KEYS = ("s_des", "lam_des", "energy", "energy_residual")
 
     def __init__(self, plant: Plant, tracker: CheckTracker, context: CheckContext) -> None:
         self.plant, self.tracker, self.context = plant, tracker, context
         self.energy = EnergyAccount(plant.system, plant.x0)
+        self.trajectory = TrajectoryRows()
         self.rows: dict[str, list[Array]] = {key: [] for key in self.KEYS}
         self.last = plant.x0
 
     def add(self, block: PlantBlock) -> None:
-        ref, x, step = block.reference, block.start, block.step
+        ref, x = block.reference, block.start
+        self.trajectory.add(block)
         work, residual = self.energy.add_rows(x, block.works)
         lam_des = np.hstack((ref.lambda_A_profile, ref.lambda_R))
-        for key, value in (("t", ref.t), ("s", x["s"]), ("s_des", ref.s), ("sdot", x["sdot"]),
-                           ("lam", step["lambda"]), ("lam_des", lam_des), ("u", block.u),
-                           ("q", x["q"]), ("qdot", x["qdot"]), ("F", step["F"]),
-                           ("coupling", block.coupling), ("energy", work),
+        for key, value in (("s_des", ref.s), ("lam_des", lam_des), ("energy", work),
                            ("energy_residual", residual)):
             self.rows[key].append(value)
         for check in SIMULATION_CHECKS:
@@ -463,24 +556,21 @@ def simulate_task(source: str | Path | Task, options: SimulationOptions = Simula
         run_blocks(blocks, observers, profiles.samples, progress)
         if writer is not None:
             writer.writer.close({"task": nominal_task.name, "controller": options.controller,
+                                 "units": {k: list(v) for k, v in units(plant.system).items()},
                                  "checks": [c.to_dict() for c in tracker.results()]})
     except BaseException:
         if writer is not None:
             writer.writer.abort()
         raise
     series.energy.track(tracker, series.last)
-    env_p, robot_p = plant.system.environment, plant.system.robot
-    energy = series.energy
     return SimulationResult(
-        task=nominal_task.name, controller=options.controller, **series.arrays(),
-        checks=tracker.results(), coordinate_names=env_p.names,
-        force_names=env_p.force_names, motion_driven=context.tracked_s.copy(),
+        task=nominal_task.name, controller=options.controller,
+        trajectory=series.trajectory.trajectory(plant.system), **series.arrays(),
+        energy_scale=max(series.energy.abs_contact, 1e-12), checks=tuple(tracker.results()),
+        motion_driven=context.tracked_s.copy(),
         force_driven=np.concatenate((context.force_driven, np.ones(context.reactions,
                                                                    dtype=bool))),
-        joint_names=robot_p.joint_names,
-        effort_limit=robot_p.effort_limit.copy(), parameters=dict(plant_task.parameters),
-        nominal_parameters=dict(nominal_task.parameters),
-        elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate,
-        extra={"work": energy.work.tolist(), "energy_scale": max(energy.abs_contact, 1e-12),
-               "robot_damping_scale": options.robot_damping_scale},
-    )
+        effort_limit=plant.system.robot.effort_limit.copy(),
+        parameters=dict(plant_task.parameters), nominal_parameters=dict(nominal_task.parameters),
+        robot_damping_scale=options.robot_damping_scale,
+        elapsed=time.perf_counter() - start, substeps=options.substeps, rate=profiles.rate)

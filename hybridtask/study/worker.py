@@ -8,6 +8,7 @@ is a row with its error, never the sweep's end.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,8 @@ def _num(x: float | None) -> float | None:
     return None if x is None else float(x)
 
 
-def _checks(row: dict[str, Any], stage: str, checks: list[Any], keep: tuple[str, ...]) -> None:
+def _checks(row: dict[str, Any], stage: str, checks: Sequence[Any], keep: tuple[str, ...]
+            ) -> None:
     for c in checks:
         if "checks" in keep:
             row[f"{stage}.{c.name}.pass"] = bool(c.passed)
@@ -51,7 +53,7 @@ def _torques(row: dict[str, Any], joints: tuple[str, ...], peaks: Any, limits: A
     row["torque_ratio_max"] = max(ratios)
 
 
-def _failed(checks: list[Any]) -> list[str]:
+def _failed(checks: Sequence[Any]) -> list[str]:
     return [c.name for c in checks if not c.passed]
 
 
