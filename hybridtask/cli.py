@@ -552,10 +552,11 @@ def simulate(
                   f"({len(result.t) * result.substeps / max(result.elapsed, 1e-9):.0f} "
                   "RK4 steps/s)")
         table = Table(title="tracking", title_justify="left")
-        for col in ("coordinate / force", "max |error|", "RMS"):
-            table.add_column(col, justify="left" if col.startswith("coord") else "right")
+        for col in ("coordinate / force", "unit", "max |error|", "RMS error"):
+            table.add_column(col, justify="right" if "error" in col else "left")
+        units = result.tracking_units()
         for name, v in result.tracking().items():
-            table.add_row(name, f"{v['max']:.4g}", f"{v['rms']:.4g}")
+            table.add_row(name, units[name], f"{v['max']:.4g}", f"{v['rms']:.4g}")
         out.print(table)
         render_checks(out, result.checks)
         if "report.html" in paths:

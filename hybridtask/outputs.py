@@ -43,6 +43,7 @@ __all__ = [
     "make_folder",
     "plan_output",
     "raise_if_interrupted",
+    "remove_output",
     "signals_deferred",
     "temporary_beside",
     "written_by_hybridtask",
@@ -234,6 +235,19 @@ def atomic_write_bytes(output: Output, data: bytes) -> None:
         fd, tmp = temporary_beside(path)
         _write_and_replace(output, fd, tmp, data)
     fsync_dir(path.parent)
+
+
+def remove_output(output: Output) -> None:
+    """Remove ``output``'s file if it exists, checked as a replacement is (:meth:`Output.check`):
+    an output of an earlier run that this run does not write (a report's figure with
+    nothing to show) must not be left looking current."""
+    output.check()
+    try:
+        output.path.unlink(missing_ok=True)
+    except OSError as e:
+        raise TaskFileError(None, f"cannot remove the stale {output.what} {output.path}: "
+                            f"{reason_of(e)}") from e
+    fsync_dir(output.path.parent)
 
 
 def _write_and_replace(output: Output, fd: int, tmp: str, data: bytes) -> None:

@@ -40,6 +40,7 @@ import yaml
 from integration_oracle import kernel_evaluator
 from typer.testing import CliRunner
 
+import hybridtask
 from hybridtask.cli import app
 from hybridtask.commands.compile import compile_samples, compile_task
 from hybridtask.commands.report import PLOT_SIZE, PLOTS, plan_report, summary_of, write_report
@@ -57,6 +58,7 @@ from hybridtask.run.reference import task_profiles
 from hybridtask.run.state import State
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
+from hybridtask.trajectory import Trajectory
 
 try:
     from tests.oracle import CrankOracle, CrankParameters, _rpy
@@ -487,12 +489,14 @@ def test_report_files_and_plots(free_logged, tmp_path, monkeypatch, schema) -> N
     assert matplotlib.get_backend().lower() == "agg"
     assert set(paths) == {*PLOTS, "report.html", "summary.json"}
     html = (tmp_path / "report.html").read_text(encoding="utf-8")
-    images = re.findall(r"<img alt='([^']+)' src='data:image/png;base64,([A-Za-z0-9+/=]+)'",
-                        html)
-    assert [name for name, _ in images] == list(PLOTS)  # one <img> per plot, in order
+    images = re.findall(r"<figure id='([^']+)'><img alt='[^']+' "
+                        r"src='data:image/png;base64,([A-Za-z0-9+/=]+)'", html)
+    # this task has every figure: one <img> per plot, in order
+    assert [f"{name}.png" for name, _ in images] == list(PLOTS)
     assert html.count("<img") == len(PLOTS)
     assert "http://" not in html and "https://" not in html  # self-contained
-    for name, data in images:
+    for stem, data in images:
+        name = f"{stem}.png"
         png = base64.b64decode(data, validate=True)
         assert png_size(png) == PLOT_SIZE, name
         file = tmp_path / name
@@ -525,6 +529,102 @@ def test_simulation_mcap_reads_back(free_logged) -> None:
     np.testing.assert_array_equal(q["joints.effort"], result.u)
     w = log_arrays(contents, "/contact/wrench", ["wrench"])["wrench"]
     np.testing.assert_array_equal(w, result.F)
+
+
+SIM_ARRAYS = {"t": (), "q": ("n",), "qdot": ("n",), "qddot": ("n",), "u": ("n",), "s": ("e",),
+              "sdot": ("e",), "sddot": ("e",), "lambda_A": ("d",), "lambda_R": ("r",),
+              "F": (6,)}
+
+
+def test_simulation_result_holds_named_arrays_and_per_sample_checks(free_logged) -> None:
+    r, _ = free_logged
+    traj = r.trajectory
+    assert isinstance(traj, Trajectory)  # the class compile and read_log return
+    N, sizes = len(r.t), {"n": 6, "e": 2, "d": 1, "r": 4}
+    assert N == 251  # 1 s at 250 Hz
+    for name, shape in SIM_ARRAYS.items():
+        assert getattr(traj, name).shape == (N, *(sizes.get(k, k) for k in shape)), name
+    for name in ("t", "q", "qdot", "qddot", "u", "s", "sdot", "sddot", "F"):
+        assert getattr(r, name) is getattr(traj, name), name  # the result's are the same
+    np.testing.assert_array_equal(r.lam, np.hstack((traj.lambda_A, traj.lambda_R)))
+    assert traj.coordinate_names == r.coordinate_names == ("s_K", "s_D")
+    assert traj.force_names == r.force_names == ("f_t", "f_b", "f_c", "m_y0", "m_z0")
+    assert traj.coordinate_units == ("rad", "rad")
+    assert traj.force_units == ("N", "N", "N", "N·m", "N·m")
+    assert traj.joint_units == ("rad",) * 6 and len(r.joint_names) == 6
+    # Every per-sample check of simulate, (N,) each; its maximum is the worst value the
+    # checks report (all are upper bounds), bit for bit. The energy balances are of the run
+    # as a whole: no per-sample values.
+    assert list(traj.checks) == ["coupling_residual", "velocity_residual", "torque_limit_ratio",
+                                 "sim_s_tracking_rad", "sim_lambda_tracking_N",
+                                 "sim_lambda_tracking_Nm"]
+    worst = {c.name: c for c in r.checks}
+    for name, values in traj.checks.items():
+        assert values.shape == (N,), name
+        assert worst[name].bound == "max"
+        assert float(np.max(values)) == worst[name].value, name
+        assert r.t[int(np.argmax(values))] == worst[name].time, name
+    assert {"energy_balance_robot", "energy_balance_environment"} <= set(worst) - set(traj.checks)
+    # ... and they are what they say: the s tracking check is max |s − s_des| per sample.
+    np.testing.assert_array_equal(traj.checks["sim_s_tracking_rad"],
+                                  np.max(np.abs(r.s - r.s_des), axis=1))
+    assert r.coupling is traj.checks["coupling_residual"]
+
+
+def test_simulation_result_accelerations_are_the_derivatives_of_its_velocities(
+        convergence: Convergence) -> None:
+    # (q̇_{k+1} − q̇_k)/h is the mean acceleration over the period after sample k, q̈_k its
+    # value at the period's start: they differ by (h/2)·(the jerk) to first order, so the
+    # difference must fall as h (observed order 1.00 between 250, 500 and 1000 Hz; a q̈ of
+    # the period's end, or none, would not). For s, whose desired profile is jerk-limited
+    # (60 rad/s³, which the nominal plant tracks to 1e-5 rad), the difference is at most
+    # (h/2)·60 rad/s³ (measured 0.79 of it at each rate).
+    errors: dict[str, dict[int, float]] = {"q": {}, "s": {}}
+    for rate, r in convergence.results.items():
+        h = 1.0 / r.rate
+        for name, v, a in (("q", r.qdot, r.qddot), ("s", r.sdot, r.sddot)):
+            errors[name][rate] = float(np.max(np.abs(np.diff(v, axis=0) / h - a[:-1])))
+        assert errors["s"][rate] <= 0.5 * h * 60.0, (rate, errors)
+        assert errors["q"][rate] <= 0.05 * float(np.max(np.abs(r.qddot)))
+    MEASURED["A. max|Δq̇/h − q̈| by rate [rad/s²]"] = errors["q"]
+    for name in ("q", "s"):
+        assert min(_orders(errors[name])) >= 0.9, errors
+
+
+def test_simulation_result_is_frozen_and_json_ready(free_logged) -> None:
+    r, _ = free_logged
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.controller = "hybrid"  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        r.trajectory.u = r.u  # type: ignore[misc]
+    with pytest.raises(AttributeError):  # the arrays are the trajectory's: no setter either
+        r.u = r.u  # type: ignore[misc]
+    text = json.dumps(r.to_dict(), allow_nan=False)
+    doc = json.loads(text)
+    assert doc["trajectory"]["u"] == r.u.tolist()  # floats round-trip through JSON exactly
+    assert doc["trajectory"]["checks"]["coupling_residual"] == r.coupling.tolist()
+    assert np.isnan(r.lam_des[:, 0]).all()  # f_t: motion-driven, no desired force ...
+    assert {row[0] for row in doc["lambda_des"]} == {"nan"}  # ... as a string, not NaN
+    assert doc["checks"] == [c.to_dict() for c in r.checks]
+    assert doc["passed"] is r.passed and doc["tracking"] == r.tracking()
+    assert doc["tracking_units"] == {"s_K": "rad", "s_D": "rad", "f_b": "N", "f_c": "N",
+                                     "m_y0": "N·m", "m_z0": "N·m"}
+
+
+def test_read_log_of_a_simulation_gives_the_result_s_arrays(free_logged) -> None:
+    r, log = free_logged
+    back, mine = hybridtask.read_log(log), r.trajectory
+    np.testing.assert_allclose(back.t, mine.t, rtol=0, atol=0.5e-9)  # the log's times are [ns]
+    for name in SIM_ARRAYS:
+        if name != "t":
+            np.testing.assert_array_equal(getattr(back, name), getattr(mine, name), name)
+    logged = [name for name in mine.checks if name != "velocity_residual"]  # not on /checks
+    assert list(back.checks) == logged
+    for name in logged:
+        np.testing.assert_array_equal(back.checks[name], mine.checks[name], name)
+    for name in ("joint_names", "joint_units", "coordinate_names", "coordinate_units",
+                 "active_names", "reaction_names", "force_units"):
+        assert getattr(back, name) == getattr(mine, name), name
 
 
 def test_summary_schema_is_strict(free_logged, schema) -> None:
