@@ -4,6 +4,7 @@ arrays of compile equal to its log's, and export."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 from pathlib import Path
@@ -39,6 +40,18 @@ def test_the_readme_example_runs_as_written(tmp_path: Path, monkeypatch) -> None
     exec(compile(code.group(1), "README.md", "exec"), namespace)
     assert (tmp_path / "out" / "crank.mcap").is_file()
     assert namespace["u"].shape == (4001, 6)  # type: ignore[attr-defined]
+    run = namespace["run"]
+    assert namespace["errors"].shape == (1001,)  # type: ignore[attr-defined]
+    json.dumps(namespace["doc"], allow_nan=False)
+    # The table of the arrays names what a Trajectory and a SimulationResult have.
+    table = section[section.index("| array |"):section.index("\n\n", section.index("| array |"))]
+    names = re.findall(r"`(\w+)(?:\[name\])?`", table.split("\n", 2)[2])
+    arrays = [n for n in names if not n.endswith("_units")]
+    assert len(arrays) >= 12, names
+    for name in arrays:
+        assert hasattr(run.trajectory, name), name  # type: ignore[attr-defined]
+    for name in (n for n in arrays if n not in ("lambda_A", "lambda_R", "checks")):
+        assert getattr(run, name) is not None, name
 
 
 @pytest.fixture(scope="module")
