@@ -12,9 +12,9 @@ import math
 import os
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -176,7 +176,7 @@ def _matrix(title: str, M: np.ndarray, names: tuple[str, ...]) -> Table:
     return table
 
 
-def render_checks(console: Console, checks: list) -> None:
+def render_checks(console: Console, checks: Sequence[Any]) -> None:
     """A table of every check: value, bound, tolerance, worst time, pass/fail."""
     from hybridtask.run.checks import BOUND_SYMBOLS
 
