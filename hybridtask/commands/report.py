@@ -205,10 +205,10 @@ def _errors(r: SimulationResult, of_s: bool) -> ReportFigure | None:
         if check is not None:
             _bounds(ax, err, check.tolerance, "tolerance", unit, symmetric=True)
     what = ("motion-driven coordinate" if of_s else
-            "force-driven component (the force-driven λ_A and every λ_R)")
-    caption = (f"The tracking error {symbol} of each {what}, one panel per {what.split(' (')[0]} "
-               "in its unit, with its tracking check's tolerance as dotted lines where it "
-               "falls on the axes.")
+            "force-driven component of λ (the force-driven λ_A and every λ_R)")
+    caption = (f"The tracking error {symbol} of each {what}, each in its own panel and unit, "
+               "with the tolerance of its tracking check as dotted lines where it falls on the "
+               "axes (else noted above the panel as off scale).")
     return ReportFigure(f"{'s' if of_s else 'lambda'}_errors.png", _finish(
         fig, axes, f"tracking errors {symbol} ({r.controller})"), caption)
 
@@ -239,7 +239,7 @@ def _torques(r: SimulationResult) -> ReportFigure | None:
         _bounds(ax, u, lim, "limit", unit, symmetric=True)
     caption = ("The joint torques u applied to the plant (forces for prismatic joints), one "
                "panel per joint, with the effort limits as dotted lines where they fall on the "
-               "axes.")
+               "axes (else noted above the panel as off scale).")
     return ReportFigure("torques.png", _finish(fig, axes, f"joint torques u ({r.controller})"),
                         caption)
 
@@ -264,7 +264,7 @@ def _checks(r: SimulationResult) -> ReportFigure | None:
                     CATALOGUE[name.split(".")[0]].unit, symmetric=False, log=log)
     caption = ("The plant's per-sample checks over time (" + ", ".join(names) + "; residuals "
                "on a log scale), each with its tolerance as a dotted line where it falls on the "
-               "axes.")
+               "axes (else noted above the panel as off scale).")
     return ReportFigure("checks.png", _finish(fig, axes, "checks over time"), caption)
 
 
