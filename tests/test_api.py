@@ -141,3 +141,17 @@ def test_export_never_replaces_a_file_it_did_not_write(short, tmp_path: Path) ->
     unknown = cli_invoke("export", log, "--format", "xlsx", "-o", tmp_path / "x.xlsx")
     assert unknown.exit_code == 2 and "npz, csv, parquet" in unknown.output
     assert not os.path.exists(tmp_path / "x.xlsx")
+
+
+def test_a_lifted_torque_limit_is_json_ready(tmp_path: Path) -> None:
+    # Was: `checks: {torque_limits: false}` makes torque_limit_ratio's tolerance inf, which
+    # CheckResult.to_dict passed on as a float: `hybridtask compile --json` ended in a
+    # traceback (ValueError: Out of range float values are not JSON compliant).
+    text = SHORT.read_text(encoding="utf-8").replace("torque_limits: true", "torque_limits: false")
+    task = hybridtask.load_task(text, base=SHORT.parent)
+    result = hybridtask.compile(task, rate=100)
+    doc = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    ratio = next(c for c in doc["checks"] if c["name"] == "torque_limit_ratio")
+    assert ratio["tolerance"] == "inf" and ratio["passed"] is True
+    assert ratio["value"] == max(float(p / lim) for p, lim in zip(
+        result.peak_torque, result.effort_limit, strict=True))

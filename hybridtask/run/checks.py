@@ -139,7 +139,7 @@ class CheckResult:
         def num(x: float | None) -> float | str | None:
             return x if x is None or math.isfinite(x) else str(x)
         return {"name": self.name, "bound": BOUND_SYMBOLS[self.bound], "value": num(self.value),
-                "tolerance": self.tolerance, "passed": self.passed, "time": num(self.time),
+                "tolerance": num(self.tolerance), "passed": self.passed, "time": num(self.time),
                 "first_failure": num(self.first_failure), "detail": self.detail}
 
 
