@@ -718,6 +718,17 @@ def test_cli_json_run(tmp_path, schema) -> None:
     jsonschema.validate(written, schema, cls=jsonschema.Draft202012Validator)
 
 
+def test_cli_tracking_table_has_units(tmp_path) -> None:
+    res = invoke(FREE_SHORT, "--duration", "0.2", "-o", tmp_path)
+    assert res.exit_code == 0, res.output
+    table = res.output[res.output.index("tracking"):res.output.index("checks")]
+    header = next(line for line in table.splitlines() if "max |error|" in line)
+    assert "unit" in header and "RMS error" in header
+    rows = {line.split()[1]: line.split()[3] for line in table.splitlines()
+            if len(line.split()) > 4 and line.split()[1] in ("s_K", "s_D", "f_b", "m_z0")}
+    assert rows == {"s_K": "rad", "s_D": "rad", "f_b": "N", "m_z0": "N·m"}, table
+
+
 def test_cli_perturbed_plant_fails_a_tracking_check(tmp_path) -> None:
     res = invoke(FREE_SHORT, "--scale", "I_c=1.2", "--scale", "m_c=1.2", "--json", "-o",
                  tmp_path)
