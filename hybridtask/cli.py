@@ -12,9 +12,9 @@ import math
 import os
 import signal
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, TypeVar
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 import typer
 from rich.console import Console
@@ -176,7 +176,7 @@ def _matrix(title: str, M: np.ndarray, names: tuple[str, ...]) -> Table:
     return table
 
 
-def render_checks(console: Console, checks: list) -> None:
+def render_checks(console: Console, checks: Sequence[Any]) -> None:
     """A table of every check: value, bound, tolerance, worst time, pass/fail."""
     from hybridtask.run.checks import BOUND_SYMBOLS
 
@@ -552,10 +552,11 @@ def simulate(
                   f"({len(result.t) * result.substeps / max(result.elapsed, 1e-9):.0f} "
                   "RK4 steps/s)")
         table = Table(title="tracking", title_justify="left")
-        for col in ("coordinate / force", "max |error|", "RMS"):
-            table.add_column(col, justify="left" if col.startswith("coord") else "right")
+        for col in ("coordinate / force", "unit", "max |error|", "RMS error"):
+            table.add_column(col, justify="right" if "error" in col else "left")
+        units = result.tracking_units()
         for name, v in result.tracking().items():
-            table.add_row(name, f"{v['max']:.4g}", f"{v['rms']:.4g}")
+            table.add_row(name, units[name], f"{v['max']:.4g}", f"{v['rms']:.4g}")
         out.print(table)
         render_checks(out, result.checks)
         if "report.html" in paths:

@@ -4,6 +4,7 @@ arrays of compile equal to its log's, and export."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 import re
 from pathlib import Path
@@ -39,6 +40,18 @@ def test_the_readme_example_runs_as_written(tmp_path: Path, monkeypatch) -> None
     exec(compile(code.group(1), "README.md", "exec"), namespace)
     assert (tmp_path / "out" / "crank.mcap").is_file()
     assert namespace["u"].shape == (4001, 6)  # type: ignore[attr-defined]
+    run = namespace["run"]
+    assert namespace["errors"].shape == (1001,)  # type: ignore[attr-defined]
+    json.dumps(namespace["doc"], allow_nan=False)
+    # The table of the arrays names what a Trajectory and a SimulationResult have.
+    table = section[section.index("| array |"):section.index("\n\n", section.index("| array |"))]
+    names = re.findall(r"`(\w+)(?:\[name\])?`", table.split("\n", 2)[2])
+    arrays = [n for n in names if not n.endswith("_units")]
+    assert len(arrays) >= 12, names
+    for name in arrays:
+        assert hasattr(run.trajectory, name), name  # type: ignore[attr-defined]
+    for name in (n for n in arrays if n not in ("lambda_A", "lambda_R", "checks")):
+        assert getattr(run, name) is not None, name
 
 
 @pytest.fixture(scope="module")
@@ -128,3 +141,17 @@ def test_export_never_replaces_a_file_it_did_not_write(short, tmp_path: Path) ->
     unknown = cli_invoke("export", log, "--format", "xlsx", "-o", tmp_path / "x.xlsx")
     assert unknown.exit_code == 2 and "npz, csv, parquet" in unknown.output
     assert not os.path.exists(tmp_path / "x.xlsx")
+
+
+def test_a_lifted_torque_limit_is_json_ready(tmp_path: Path) -> None:
+    # Was: `checks: {torque_limits: false}` makes torque_limit_ratio's tolerance inf, which
+    # CheckResult.to_dict passed on as a float: `hybridtask compile --json` ended in a
+    # traceback (ValueError: Out of range float values are not JSON compliant).
+    text = SHORT.read_text(encoding="utf-8").replace("torque_limits: true", "torque_limits: false")
+    task = hybridtask.load_task(text, base=SHORT.parent)
+    result = hybridtask.compile(task, rate=100)
+    doc = json.loads(json.dumps(result.to_dict(), allow_nan=False))
+    ratio = next(c for c in doc["checks"] if c["name"] == "torque_limit_ratio")
+    assert ratio["tolerance"] == "inf" and ratio["passed"] is True
+    assert ratio["value"] == max(float(p / lim) for p, lim in zip(
+        result.peak_torque, result.effort_limit, strict=True))
