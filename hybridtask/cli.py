@@ -582,28 +582,49 @@ def sweep(
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Run a design study: a task varied along axes, one validate, compile or simulate per
-    point; a table and a report. A rerun skips the points already done."""
+    point; a table and a report. A rerun skips the points already done.
+
+    Exit 0 when every point ran to its checks (failed checks are the study's data), 1 when
+    the table holds points that are invalid or raised (their rows have the error, no
+    figures), 2 when the sweep file or an option is invalid (nothing ran)."""
     from hybridtask.study import run_sweep
 
     if jobs is not None and jobs < 1:
         raise _fail(2, TaskFileError(None, f"--jobs must be at least 1, got {jobs}"), json_out)
-    with _Progress("sweeping", enabled=not json_out, unit="points", every=1) as progress:
-        result = _run(lambda: run_sweep(file, output, jobs=jobs, scheduler=scheduler,
-                                        force=force, keep_logs=keep_logs, progress=progress),
-                      json_out)
+    finished = [0, 0]  # points in points.jsonl, of all
+
+    try:
+        with _Progress("sweeping", enabled=not json_out, unit="points", every=1) as bar:
+            def progress(done: int, total: int) -> None:
+                finished[:] = done, total
+                bar(done, total)
+
+            result = _run(lambda: run_sweep(file, output, jobs=jobs, scheduler=scheduler,
+                                            force=force, keep_logs=keep_logs,
+                                            progress=progress), json_out)
+    except KeyboardInterrupt:
+        if finished[1]:
+            _err().print(f"{finished[0]} of {finished[1]} points are kept in "
+                         f"{_text(output / 'points.jsonl')}: the same command resumes the "
+                         "sweep", soft_wrap=True)
+        raise
     counts = result.counts()
+    code = 1 if counts["invalid"] or counts["error"] else 0
     if json_out:
         print(json.dumps({"sweep": result.spec.name, "points": len(result.points),
-                          "ran": result.ran, "outcomes": counts,
+                          "ran": result.ran, "outcomes": counts, "exit_code": code,
                           "folder": str(result.folder)}, indent=2))
     else:
         out = _out()
         out.print(f"[bold]{_text(result.spec.name)}[/]: {len(result.points)} points "
                   f"({result.ran} run now): "
-                  + ", ".join(f"{_text(k)} {v}" for k, v in sorted(counts.items())))
+                  + ", ".join(f"{_text(k)} {v}" for k, v in counts.items()))
         out.print(f"table: {_text(result.folder / 'results.parquet')} (and .csv); report: "
                   f"{_text(result.folder / 'report.html')}")
-    raise typer.Exit(0)
+        if code:
+            out.print(f"[bold red]{counts['invalid'] + counts['error']} points did not run "
+                      "to their checks[/] (invalid or error: see the table's error column)")
+    raise typer.Exit(code)
 
 
 def _remove_if_empty(folder: Path) -> None:

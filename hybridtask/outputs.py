@@ -18,6 +18,7 @@ Every refusal is a :class:`TaskFileError` (exit 2) naming the file and the reaso
 from __future__ import annotations
 
 import contextlib
+import glob
 import io
 import os
 import re
@@ -44,6 +45,7 @@ __all__ = [
     "plan_output",
     "raise_if_interrupted",
     "signals_deferred",
+    "temporaries_of",
     "temporary_beside",
     "written_by_hybridtask",
 ]
@@ -208,6 +210,12 @@ def temporary_beside(path: Path) -> tuple[int, str]:
                                 suffix=".tmp")
     except OSError as e:
         raise TaskFileError(None, f"cannot write {path}: {reason_of(e)}") from e
+
+
+def temporaries_of(path: Path) -> list[Path]:
+    """The temporary files :func:`temporary_beside` made for ``path`` that are still there
+    (a process killed while it wrote ``path`` leaves one)."""
+    return sorted(path.parent.glob(f".{glob.escape(path.name[:_TEMP_STEM])}.*.tmp"))
 
 
 def file_mode() -> int:

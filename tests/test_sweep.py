@@ -4,9 +4,12 @@ same table whatever the workers (local pool, Dask), and no code generated per po
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -198,3 +201,69 @@ def test_random_axes_simulate_the_perturbed_plant(tmp_path: Path) -> None:
     assert f"m_c: {values[0]['mass']!r}" in point and "y_A: " in point
     page = (tmp_path / "out" / "report.html").read_text()
     assert "empirical CDF" in page and page.count("data:image/png;base64,") == 3
+
+
+def _cli_sweep(sweep: Path, folder: Path, *options: str) -> subprocess.Popen[str]:
+    """``hybridtask sweep`` in its own process group, as a terminal runs it."""
+    return subprocess.Popen(
+        [sys.executable, "-c", "from hybridtask.cli import main; main()", "sweep", str(sweep),
+         "-o", str(folder), *options],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        start_new_session=True)
+
+
+def _ctrl_c_after_the_first_point(proc: subprocess.Popen[str], folder: Path) -> str:
+    """SIGINT to the sweep's process group (what Ctrl-C does) once a point is in
+    points.jsonl; its stderr. The timeouts guard against a hang, they time nothing."""
+    journal = folder / "points.jsonl"
+    try:
+        deadline = time.monotonic() + 120
+        while not journal.exists() or len(journal.read_text().splitlines()) < 2:
+            assert proc.poll() is None, "the sweep ended before it could be interrupted"
+            assert time.monotonic() < deadline, "no point finished in 120 s"
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        _stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr, stderr
+    return stderr
+
+
+def _kept(folder: Path) -> list[dict[str, object]]:
+    return [json.loads(line) for line in (folder / "points.jsonl").read_text().splitlines()[1:]]
+
+
+def _no_table(folder: Path) -> bool:
+    return not any((folder / name).exists()
+                   for name in ("results.parquet", "results.csv", "report.html"))
+
+
+def test_ctrl_c_keeps_the_finished_points_and_a_rerun_gives_the_same_table(
+        tmp_path: Path, door_table: tuple[Path, bytes]) -> None:
+    _, csv = door_table
+    folder = tmp_path / "out"
+    stderr = _ctrl_c_after_the_first_point(
+        _cli_sweep(DATA / "door_small.yaml", folder, "--jobs", "2"), folder)
+    kept = _kept(folder)
+    assert 1 <= len(kept) < 3 and "points are kept in" in stderr
+    assert _no_table(folder)  # no table or report of part of the points
+    result = run_sweep(DATA / "door_small.yaml", folder, jobs=1, report=False)
+    assert result.ran == 3 - len(kept)
+    assert (folder / "results.csv").read_bytes() == csv
+
+
+def test_ctrl_c_ends_the_running_points_instead_of_waiting_for_them(tmp_path: Path) -> None:
+    """Points 1 and 2 take seconds each: interrupted once point 0 is in, the sweep ends its
+    workers, so neither writes its log (nor leaves its temporary file)."""
+    folder = tmp_path / "out"
+    stderr = _ctrl_c_after_the_first_point(
+        _cli_sweep(DATA / "door_rates.yaml", folder, "--jobs", "2", "--keep-logs"), folder)
+    kept = _kept(folder)
+    assert [entry["index"] for entry in kept] == [0], kept
+    assert "1 of 3 points are kept in" in stderr
+    assert sorted(p.name for p in (folder / "logs").iterdir()) == [f"{kept[0]['hash']}.mcap"]
+    assert _no_table(folder)

@@ -6,6 +6,10 @@ A point is keyed by a hash of its full input (its task file, what runs, the figu
 contents of its URDF and CSV files): a rerun skips the points already in ``points.jsonl``. The
 table is sorted by point index and holds no timings, so the same sweep gives the same table
 whatever the number of workers.
+
+Interrupted (Ctrl-C, SIGTERM), the pending points are cancelled and the workers ended at once;
+every finished point stays in ``points.jsonl`` and no table or report is left (a rerun
+resumes).
 """
 
 from __future__ import annotations
@@ -13,8 +17,9 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import signal
+from collections.abc import Callable, Iterable
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,11 +32,12 @@ from hybridtask.outputs import (
     make_folder,
     plan_output,
     raise_if_interrupted,
+    temporaries_of,
     written_by_hybridtask,
 )
 from hybridtask.study.points import Point, sweep_points
 from hybridtask.study.spec import SweepSpec, load_sweep
-from hybridtask.study.worker import PointJob, run_point
+from hybridtask.study.worker import OUTCOMES, PointJob, run_point
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -39,6 +45,7 @@ if TYPE_CHECKING:
 __all__ = ["OUTPUT_FILES", "SweepResult", "run_sweep"]
 
 Progress = Callable[[int, int], None]
+Record = Callable[[PointJob, dict[str, Any]], None]
 #: what a sweep writes in its folder (and points/<hash>.yaml, logs/<hash>.mcap)
 OUTPUT_FILES = ("points.jsonl", "results.parquet", "results.csv", "report.html", "sweep.json")
 _HEADER = "hybridtask sweep points"
@@ -55,11 +62,9 @@ class SweepResult:
     ran: int  # points run now (the others were in points.jsonl already)
 
     def counts(self) -> dict[str, int]:
-        """Points by outcome."""
-        out: dict[str, int] = {}
-        for outcome in self.table.column("outcome").to_pylist():
-            out[outcome] = out.get(outcome, 0) + 1
-        return out
+        """Points by outcome, every outcome named (in the order of ``OUTCOMES``)."""
+        outcomes = self.table.column("outcome").to_pylist()
+        return {name: outcomes.count(name) for name in OUTCOMES}
 
 
 class _Folder:
@@ -132,31 +137,63 @@ class _Journal:
         os.close(self.fd)
 
 
-def _local(jobs: list[PointJob], workers: int) -> Iterator[tuple[PointJob, dict[str, Any]]]:
-    """The jobs' rows as they finish: in this process (one worker) or a process pool."""
+def _row(future: Any) -> dict[str, Any]:
+    """A finished future's row; a worker that died makes the point an error, not the sweep."""
+    try:
+        return future.result()  # type: ignore[no-any-return]
+    except Exception as e:
+        return {"outcome": "error", "failed": "", "error": f"{type(e).__name__}: {e}"}
+
+
+def _ignore_interrupts() -> None:
+    """A pool worker's start: Ctrl-C, which the terminal sends to every process of the
+    command, is the sweep's to handle (it ends its workers), not the point's."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _local(jobs: list[PointJob], workers: int, record: Record) -> None:
+    """Run the jobs, each row recorded as it finishes: in this process (one worker) or on a
+    process pool. Interrupted, the pool's pending points are cancelled and its workers ended
+    at once; every row already finished is recorded first."""
     if workers <= 1:
         for job in jobs:
             raise_if_interrupted()
-            yield job, run_point(job)
+            row = run_point(job)
+            raise_if_interrupted()  # a library may have made the interrupt the point's error
+            record(job, row)
         return
     context = multiprocessing.get_context("forkserver")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-        futures = {pool.submit(run_point, job): job for job in jobs}
-        try:
-            for future in as_completed(futures):
-                job = futures[future]
-                try:
-                    row = future.result()
-                except Exception as e:  # the worker died: the point is an error, not the sweep
-                    row = {"outcome": "error", "failed": "", "error": f"{type(e).__name__}: {e}"}
-                yield job, row
-        except BaseException:
-            pool.shutdown(wait=True, cancel_futures=True)
-            raise
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                               initializer=_ignore_interrupts)
+    futures = {pool.submit(run_point, job): job for job in jobs}
+    recorded: set[Future[dict[str, Any]]] = set()
+    try:
+        for future in as_completed(futures):
+            record(futures[future], _row(future))
+            recorded.add(future)
+    except BaseException as e:
+        processes = list((pool._processes or {}).values())  # no public handle before 3.14
+        pool.shutdown(wait=False, cancel_futures=True)
+        if isinstance(e, KeyboardInterrupt):
+            for future, job in futures.items():
+                if (future not in recorded and future.done() and not future.cancelled()
+                        and future.exception() is None):
+                    record(job, future.result())
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join()
+        for job in jobs:  # the logs the ended workers were writing
+            if job.log is not None:
+                for tmp in temporaries_of(Path(job.log)):
+                    tmp.unlink(missing_ok=True)
+        raise
+    pool.shutdown(wait=True)
 
 
-def _dask(jobs: list[PointJob], address: str) -> Iterator[tuple[PointJob, dict[str, Any]]]:
-    """The jobs' rows from a Dask distributed cluster at ``address``."""
+def _dask(jobs: list[PointJob], address: str, record: Record) -> None:
+    """Run the jobs on the Dask distributed cluster at ``address``, each row recorded as it
+    finishes; interrupted, the finished rows are recorded and the other futures cancelled."""
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
@@ -166,15 +203,17 @@ def _dask(jobs: list[PointJob], address: str) -> Iterator[tuple[PointJob, dict[s
     with Client(address) as client:
         futures = client.map(run_point, jobs, pure=False)
         job_of = {f.key: job for f, job in zip(futures, jobs, strict=True)}
+        recorded: set[str] = set()
         try:
             for future in dask_completed(futures):
-                try:
-                    row = future.result()
-                except Exception as e:
-                    row = {"outcome": "error", "failed": "", "error": f"{type(e).__name__}: {e}"}
-                yield job_of[future.key], row
-        except BaseException:
-            client.cancel(futures)
+                record(job_of[future.key], _row(future))
+                recorded.add(future.key)
+        except BaseException as e:
+            client.cancel([f for f in futures if f.status != "finished"])
+            if isinstance(e, KeyboardInterrupt):
+                for future in futures:
+                    if future.key not in recorded and future.status == "finished":
+                        record(job_of[future.key], future.result())
             raise
 
 
@@ -223,17 +262,24 @@ def run_sweep(sweep: str | Path | SweepSpec, output: str | Path, *, jobs: int | 
     total, done = len(points), len(points) - len(pending)
     if progress is not None:
         progress(done, total)
+    if pending:  # a table or report of an earlier run would pose as this one's until it ends
+        for name in ("results.parquet", "results.csv", "report.html"):
+            files[name].path.unlink(missing_ok=True)
     journal = _Journal(files["points.jsonl"], spec.name)
+
+    def record(job: PointJob, row: dict[str, Any]) -> None:
+        nonlocal done
+        journal.add(by_hash[job.hash], row)
+        rows[job.hash] = row
+        done += 1
+        if progress is not None:
+            progress(done, total)
+
     try:
-        results = (_dask(todo, scheduler) if scheduler is not None
-                   else _local(todo, jobs if jobs is not None else (os.cpu_count() or 1)))
-        for job, row in results:
-            point = by_hash[job.hash]
-            journal.add(point, row)
-            rows[point.hash] = row
-            done += 1
-            if progress is not None:
-                progress(done, total)
+        if scheduler is not None:
+            _dask(todo, scheduler, record)
+        else:
+            _local(todo, jobs if jobs is not None else (os.cpu_count() or 1), record)
     except OSError as e:
         raise TaskFileError(None, f"cannot append to {files['points.jsonl'].path}: "
                             f"{reason_of(e)}") from e

@@ -163,7 +163,7 @@ def sweep_report(r: SweepResult) -> str:
             images.append((f"{figure[0]}: histogram and empirical CDF", _distribution(r, figure)))
         for a in randoms:
             images.append((f"{a.name} ({a.kind})", _axis_hist(r, a.name, a.unit)))
-    counts = ", ".join(f"{k}: {v}" for k, v in sorted(r.counts().items()))
+    counts = ", ".join(f"{k}: {v}" for k, v in r.counts().items())
     command = {"validate": "validate", "compile": "compile", "simulate": "simulate"}[spec.run]
     worst = "".join(
         f"<tr><td>{row['point']}</td>"

@@ -14,7 +14,11 @@ from typing import Any
 
 from hybridtask.errors import TaskFileError
 
-__all__ = ["PointJob", "run_point"]
+__all__ = ["OUTCOMES", "PointJob", "run_point"]
+
+#: a point's outcomes: its checks pass, one fails, its task is refused (TaskFileError), or it
+#: raised (a bug, or its worker died)
+OUTCOMES = ("ok", "check failed", "invalid", "error")
 
 
 @dataclass(frozen=True)
