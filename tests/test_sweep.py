@@ -12,8 +12,10 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from helpers import cli_invoke, cli_output
 
 from hybridtask.errors import TaskFileError
 from hybridtask.model import robot_terms
@@ -267,3 +269,55 @@ def test_ctrl_c_ends_the_running_points_instead_of_waiting_for_them(tmp_path: Pa
     assert "1 of 3 points are kept in" in stderr
     assert sorted(p.name for p in (folder / "logs").iterdir()) == [f"{kept[0]['hash']}.mcap"]
     assert _no_table(folder)
+
+
+def _outcomes(folder: Path) -> dict[str, int]:
+    """Points by outcome, counted from the table."""
+    outcomes = pq.read_table(folder / "results.parquet").column("outcome").to_pylist()
+    return {name: outcomes.count(name) for name in ("ok", "check failed", "invalid", "error")}
+
+
+def test_exit_code_0_when_every_point_ran_to_its_checks(tmp_path: Path) -> None:
+    result = cli_invoke("sweep", DATA / "door_one.yaml", "-o", tmp_path / "out", "--jobs", "1",
+                        "--json")
+    summary = json.loads(result.stdout)
+    assert result.exit_code == 0 and summary["exit_code"] == 0, cli_output(result)
+    assert summary["outcomes"] == _outcomes(tmp_path / "out")
+    assert summary["outcomes"]["ok"] + summary["outcomes"]["check failed"] == 1
+    assert summary["points"] == summary["ran"] == 1
+
+
+def test_exit_code_1_when_a_point_is_invalid(tmp_path: Path, door_table: tuple[Path, bytes]
+                                             ) -> None:
+    folder, _ = door_table
+    copy = tmp_path / "out"
+    shutil.copytree(folder, copy)
+    result = cli_invoke("sweep", DATA / "door_small.yaml", "-o", copy, "--json")
+    summary = json.loads(result.stdout)
+    assert result.exit_code == 1 and summary["exit_code"] == 1, cli_output(result)
+    assert summary["outcomes"] == _outcomes(copy) and summary["outcomes"]["invalid"] == 1
+    assert summary["ran"] == 0  # every point was in points.jsonl
+
+
+def test_exit_code_1_when_a_point_raises(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                         ) -> None:
+    def raises(job: worker_module.PointJob, row: dict[str, object]) -> list[str]:
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(worker_module, "_run", raises)
+    result = cli_invoke("sweep", DATA / "door_one.yaml", "-o", tmp_path / "out", "--jobs", "1")
+    assert result.exit_code == 1, cli_output(result)
+    text = " ".join(cli_output(result).split())
+    assert "error 1" in text and "1 points did not run to their checks" in text
+    assert _outcomes(tmp_path / "out") == {"ok": 0, "check failed": 0, "invalid": 0, "error": 1}
+
+
+def test_the_maps_colour_scale_spans_the_points_that_passed() -> None:
+    """A failed QP's torque ratio of 10⁶ (as on the base map's edge) is drawn in the top
+    colour, not made the top of the scale."""
+    from hybridtask.study.report import colour_range
+
+    ratios = np.array([0.2, 0.35, 2.8e6, np.nan, 0.05])
+    ok = np.array([True, True, False, False, False])
+    assert colour_range(ratios, ok) == (0.2, 0.35)
+    assert colour_range(ratios, np.zeros(5, bool)) == (0.05, 2.8e6)  # none passed: all

@@ -22,7 +22,7 @@ from hybridtask.outputs import GENERATOR
 if TYPE_CHECKING:
     from hybridtask.study.execute import SweepResult
 
-__all__ = ["feasibility_map", "key_figure", "sweep_report"]
+__all__ = ["colour_range", "feasibility_map", "key_figure", "sweep_report"]
 
 _DPI = 100
 _MARKERS = ("x", "s", "^", "v", "D", "P", "*", "<", ">", "h")
@@ -52,6 +52,17 @@ def _floats(values: list[Any]) -> np.ndarray:
     return np.array([math.nan if v is None else float(v) for v in values])
 
 
+def colour_range(values: np.ndarray, ok: np.ndarray) -> tuple[float, float]:
+    """The colour scale's range: the finite values of the points that passed (of all points
+    if none did), so a failed point's figure (a failed QP's torque of 10⁶ N·m) does not
+    flatten the scale; it is drawn in the top colour."""
+    finite = np.isfinite(values)
+    chosen = values[finite & ok] if np.any(finite & ok) else values[finite]
+    if chosen.size == 0:
+        return 0.0, 1.0
+    return float(chosen.min()), float(chosen.max())
+
+
 def _label(name: str, unit: str) -> str:
     return f"{name} [{unit or '-'}]"
 
@@ -70,9 +81,14 @@ def _map(r: SweepResult, x: str, y: str, figure: tuple[str, str] | None) -> byte
     fig, ax = plt.subplots(figsize=(9, 7), dpi=_DPI)
     if figure is not None:
         V = _floats(t.column(figure[0]).to_pylist())
-        ok = np.isfinite(V)
-        sc = ax.scatter(X[ok], Y[ok], c=V[ok], cmap="viridis", s=40, marker="o")
-        fig.colorbar(sc, ax=ax, label=figure[1])
+        low, high = colour_range(V, np.array([o == "ok" for o in outcome]))
+        shown = np.isfinite(V)
+        sc = ax.scatter(X[shown], Y[shown], c=V[shown], cmap="viridis", s=40, marker="o",
+                        vmin=low, vmax=high)
+        below, above = bool(np.any(V[shown] < low)), bool(np.any(V[shown] > high))
+        fig.colorbar(sc, ax=ax, label=figure[1], extend={
+            (False, False): "neither", (True, False): "min", (False, True): "max",
+            (True, True): "both"}[below, above])
     first = [f.split(",")[0] if f else o for o, f in zip(outcome, failed, strict=True)]
     kinds = sorted({k for k, o in zip(first, outcome, strict=True) if o != "ok"})
     for marker, kind in zip(_MARKERS * 10, kinds, strict=False):
