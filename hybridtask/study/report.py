@@ -30,8 +30,14 @@ WORST = 10  # points listed
 
 
 def key_figure(columns: list[str]) -> tuple[str, str] | None:
-    """The figure the plots show, with its label: the worst torque ratio, else the largest
-    tracking error, else None."""
+    """The figure the plots show, with its label: simulate's worst tracking error of s (what a
+    robustness study asks), else the worst torque ratio, else the first tracking error, else
+    None."""
+    simulated = [c for c in columns
+                 if c.startswith("simulate.sim_s_tracking_") and c.endswith(".worst")]
+    if simulated:
+        unit = simulated[0].removeprefix("simulate.sim_s_tracking_").removesuffix(".worst")
+        return simulated[0], f"worst tracking error max |s − s_des| [{unit}]"
     if "torque_ratio_max" in columns:
         return "torque_ratio_max", "worst torque ratio max |u_i|/limit_i [-]"
     tracking = [c for c in columns if c.startswith("tracking.") and c.endswith(".max")]
@@ -136,17 +142,30 @@ def _distribution(r: SweepResult, figure: tuple[str, str]) -> bytes:
     return _png(fig)
 
 
-def _axis_hist(r: SweepResult, name: str, unit: str) -> bytes:
+def _axis_plots(r: SweepResult, name: str, unit: str, figure: tuple[str, str] | None
+                ) -> bytes:
+    """A random axis: its samples' histogram (ok / failed) and the figure over it."""
     V = _floats(r.table.column(name).to_pylist())
     ok = np.array([o == "ok" for o in r.table.column("outcome").to_pylist()])
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=_DPI)
+    fig, axes = plt.subplots(1, 1 if figure is None else 2, figsize=(6 if figure is None else 12,
+                                                                    4), dpi=_DPI, squeeze=False)
+    a1 = axes[0, 0]
     bins = np.histogram_bin_edges(V, bins=max(5, min(30, len(V) // 5))).tolist()
-    ax.hist([V[ok], V[~ok]], bins=bins, stacked=True, label=["ok", "failed"],
+    a1.hist([V[ok], V[~ok]], bins=bins, stacked=True, label=["ok", "failed"],
             color=["tab:blue", "tab:red"])
-    ax.set_xlabel(_label(name, unit))
-    ax.set_ylabel("points [-]")
-    ax.legend()
-    ax.grid(alpha=0.3)
+    a1.set_xlabel(_label(name, unit))
+    a1.set_ylabel("points [-]")
+    a1.legend()
+    if figure is not None:
+        a2 = axes[0, 1]
+        F = _floats(r.table.column(figure[0]).to_pylist())
+        a2.plot(V[ok], F[ok], "o", ms=3, label="ok")
+        a2.plot(V[~ok], F[~ok], "x", color="red", label="failed or invalid")
+        a2.set_xlabel(_label(name, unit))
+        a2.set_ylabel(figure[1])
+        a2.legend()
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
     return _png(fig)
 
 
@@ -178,7 +197,9 @@ def sweep_report(r: SweepResult) -> str:
         if figure is not None:
             images.append((f"{figure[0]}: histogram and empirical CDF", _distribution(r, figure)))
         for a in randoms:
-            images.append((f"{a.name} ({a.kind})", _axis_hist(r, a.name, a.unit)))
+            images.append((f"{a.name} ({a.kind}): histogram"
+                           + (f", {figure[0]} over it" if figure else ""),
+                           _axis_plots(r, a.name, a.unit, figure)))
     counts = ", ".join(f"{k}: {v}" for k, v in r.counts().items())
     command = {"validate": "validate", "compile": "compile", "simulate": "simulate"}[spec.run]
     worst = "".join(
