@@ -4,13 +4,18 @@ same table whatever the workers (local pool, Dask), and no code generated per po
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from helpers import cli_invoke, cli_output
 
 from hybridtask.errors import TaskFileError
 from hybridtask.model import robot_terms
@@ -198,3 +203,121 @@ def test_random_axes_simulate_the_perturbed_plant(tmp_path: Path) -> None:
     assert f"m_c: {values[0]['mass']!r}" in point and "y_A: " in point
     page = (tmp_path / "out" / "report.html").read_text()
     assert "empirical CDF" in page and page.count("data:image/png;base64,") == 3
+
+
+def _cli_sweep(sweep: Path, folder: Path, *options: str) -> subprocess.Popen[str]:
+    """``hybridtask sweep`` in its own process group, as a terminal runs it."""
+    return subprocess.Popen(
+        [sys.executable, "-c", "from hybridtask.cli import main; main()", "sweep", str(sweep),
+         "-o", str(folder), *options],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        start_new_session=True)
+
+
+def _ctrl_c_after_the_first_point(proc: subprocess.Popen[str], folder: Path) -> str:
+    """SIGINT to the sweep's process group (what Ctrl-C does) once a point is in
+    points.jsonl; its stderr. The timeouts guard against a hang, they time nothing."""
+    journal = folder / "points.jsonl"
+    try:
+        deadline = time.monotonic() + 120
+        while not journal.exists() or len(journal.read_text().splitlines()) < 2:
+            assert proc.poll() is None, "the sweep ended before it could be interrupted"
+            assert time.monotonic() < deadline, "no point finished in 120 s"
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        _stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr, stderr
+    return stderr
+
+
+def _kept(folder: Path) -> list[dict[str, object]]:
+    return [json.loads(line) for line in (folder / "points.jsonl").read_text().splitlines()[1:]]
+
+
+def _no_table(folder: Path) -> bool:
+    return not any((folder / name).exists()
+                   for name in ("results.parquet", "results.csv", "report.html"))
+
+
+def test_ctrl_c_keeps_the_finished_points_and_a_rerun_gives_the_same_table(
+        tmp_path: Path, door_table: tuple[Path, bytes]) -> None:
+    _, csv = door_table
+    folder = tmp_path / "out"
+    stderr = _ctrl_c_after_the_first_point(
+        _cli_sweep(DATA / "door_small.yaml", folder, "--jobs", "2"), folder)
+    kept = _kept(folder)
+    assert 1 <= len(kept) < 3 and "points are kept in" in stderr
+    assert _no_table(folder)  # no table or report of part of the points
+    result = run_sweep(DATA / "door_small.yaml", folder, jobs=1, report=False)
+    assert result.ran == 3 - len(kept)
+    assert (folder / "results.csv").read_bytes() == csv
+
+
+def test_ctrl_c_ends_the_running_points_instead_of_waiting_for_them(tmp_path: Path) -> None:
+    """Points 1 and 2 take seconds each: interrupted once point 0 is in, the sweep ends its
+    workers, so neither writes its log (nor leaves its temporary file)."""
+    folder = tmp_path / "out"
+    stderr = _ctrl_c_after_the_first_point(
+        _cli_sweep(DATA / "door_rates.yaml", folder, "--jobs", "2", "--keep-logs"), folder)
+    kept = _kept(folder)
+    assert [entry["index"] for entry in kept] == [0], kept
+    assert "1 of 3 points are kept in" in stderr
+    assert sorted(p.name for p in (folder / "logs").iterdir()) == [f"{kept[0]['hash']}.mcap"]
+    assert _no_table(folder)
+
+
+def _outcomes(folder: Path) -> dict[str, int]:
+    """Points by outcome, counted from the table."""
+    outcomes = pq.read_table(folder / "results.parquet").column("outcome").to_pylist()
+    return {name: outcomes.count(name) for name in ("ok", "check failed", "invalid", "error")}
+
+
+def test_exit_code_0_when_every_point_ran_to_its_checks(tmp_path: Path) -> None:
+    result = cli_invoke("sweep", DATA / "door_one.yaml", "-o", tmp_path / "out", "--jobs", "1",
+                        "--json")
+    summary = json.loads(result.stdout)
+    assert result.exit_code == 0 and summary["exit_code"] == 0, cli_output(result)
+    assert summary["outcomes"] == _outcomes(tmp_path / "out")
+    assert summary["outcomes"]["ok"] + summary["outcomes"]["check failed"] == 1
+    assert summary["points"] == summary["ran"] == 1
+
+
+def test_exit_code_1_when_a_point_is_invalid(tmp_path: Path, door_table: tuple[Path, bytes]
+                                             ) -> None:
+    folder, _ = door_table
+    copy = tmp_path / "out"
+    shutil.copytree(folder, copy)
+    result = cli_invoke("sweep", DATA / "door_small.yaml", "-o", copy, "--json")
+    summary = json.loads(result.stdout)
+    assert result.exit_code == 1 and summary["exit_code"] == 1, cli_output(result)
+    assert summary["outcomes"] == _outcomes(copy) and summary["outcomes"]["invalid"] == 1
+    assert summary["ran"] == 0  # every point was in points.jsonl
+
+
+def test_exit_code_1_when_a_point_raises(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+                                         ) -> None:
+    def raises(job: worker_module.PointJob, row: dict[str, object]) -> list[str]:
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(worker_module, "_run", raises)
+    result = cli_invoke("sweep", DATA / "door_one.yaml", "-o", tmp_path / "out", "--jobs", "1")
+    assert result.exit_code == 1, cli_output(result)
+    text = " ".join(cli_output(result).split())
+    assert "error 1" in text and "1 points did not run to their checks" in text
+    assert _outcomes(tmp_path / "out") == {"ok": 0, "check failed": 0, "invalid": 0, "error": 1}
+
+
+def test_the_maps_colour_scale_spans_the_points_that_passed() -> None:
+    """A failed QP's torque ratio of 10⁶ (as on the base map's edge) is drawn in the top
+    colour, not made the top of the scale."""
+    from hybridtask.study.report import colour_range
+
+    ratios = np.array([0.2, 0.35, 2.8e6, np.nan, 0.05])
+    ok = np.array([True, True, False, False, False])
+    assert colour_range(ratios, ok) == (0.2, 0.35)
+    assert colour_range(ratios, np.zeros(5, bool)) == (0.05, 2.8e6)  # none passed: all
