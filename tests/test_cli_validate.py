@@ -9,18 +9,19 @@ from __future__ import annotations
 import json
 import math
 import re
-from functools import cache
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from conftest import PATH_RATE
 from helpers import cli_invoke as _invoke
 from helpers import cli_output as _output
 from typer.testing import Result
 
 from hybridtask import __version__
-from hybridtask.commands.validate import ValidationReport, validate_task
+from hybridtask.commands.validate import ValidationReport
 from hybridtask.model.robot import RobotModel
 from hybridtask.taskfile.spec import Transform
 
@@ -50,9 +51,12 @@ def _strict_json(text: str) -> dict:
     return data
 
 
-@cache
-def _report(path: Path) -> ValidationReport:
-    return validate_task(path)
+@pytest.fixture
+def report_of(builtin_validation: Callable[[str], ValidationReport]
+              ) -> Callable[[Path], ValidationReport]:
+    """The library's report of a built-in task (shared by the session), its path checked at
+    ``PATH_RATE``, as the CLI runs below are."""
+    return lambda path: builtin_validation(path.stem)
 
 
 def _approx(value: float) -> object:
@@ -61,11 +65,12 @@ def _approx(value: float) -> object:
 
 
 @pytest.mark.parametrize("path", TASKS, ids=[p.stem for p in TASKS])
-def test_builtin_task_validates(path: Path) -> None:
-    result = _invoke("validate", str(path))
+def test_builtin_task_validates(path: Path,
+                                report_of: Callable[[Path], ValidationReport]) -> None:
+    result = _invoke("validate", str(path), "--path-rate", PATH_RATE)
     text = _clean(result)
     assert result.exit_code == 0, text
-    report = _report(path)
+    report = report_of(path)
     assert report.passed
     for symbol, value in (("n", report.n), ("k", report.k), ("d", report.d), ("e", report.e)):
         assert re.search(rf"\b{symbol} = {value}\b", text), f"{symbol} = {value} not shown"
@@ -83,12 +88,13 @@ def test_builtin_task_validates(path: Path) -> None:
 
 
 @pytest.mark.parametrize("path", TASKS, ids=[p.stem for p in TASKS])
-def test_builtin_task_json_matches_library(path: Path) -> None:
-    result = _invoke("validate", "--json", str(path))
+def test_builtin_task_json_matches_library(path: Path,
+                                          report_of: Callable[[Path], ValidationReport]) -> None:
+    result = _invoke("validate", "--json", str(path), "--path-rate", PATH_RATE)
     _clean(result)
     assert result.exit_code == 0
     data = _strict_json(result.stdout)
-    report = _report(path)
+    report = report_of(path)
     assert data["passed"] is True
     for key in ("task", "n", "k", "d", "e", "h", "independent_dof", "samples", "modes"):
         assert data[key] == getattr(report, key), key

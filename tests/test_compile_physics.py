@@ -5,34 +5,30 @@ possible: desired values from the task's profiles evaluated by name, residuals a
 closed-form torques recomputed with Pinocchio at the logged state, energies from Pinocchio
 and the full-coordinate KKT oracle of ``tests/oracle.py`` on the logged MCAP samples.
 
-Each built-in task is compiled once per module by :func:`compile_task` (the library entry
-point behind ``hybridtask compile``); the samples it streams are recorded on the way
-(:func:`_compile` wraps ``hybridtask.commands.compile.compile_blocks`` for the duration of the
-call), so a task is compiled once for its checks, its energy balance, its samples and, for
-the three tasks whose log is read, its MCAP file.
+Each built-in task is compiled once per session by the ``builtin_run`` fixture
+(``conftest.py``, ``builtin_runs.compile_recorded``): the samples it streams are recorded on the
+way, so a task is compiled once for its checks, its energy balance, its samples and its MCAP
+file, here and in every other test file.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import itertools
-from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 import pytest
+from builtin_runs import Run, compile_recorded
 from numpy.typing import NDArray
 
-import hybridtask.commands.compile as compiler_module
-from hybridtask.commands.compile import CompiledSample, CompileResult, compile_samples, compile_task
+from hybridtask.commands.compile import compile_samples
 from hybridtask.log import log_arrays, read_log
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.model.robot import RobotModel
-from hybridtask.model.system import ContactSystem, build_system
-from hybridtask.run.blocks import CompiledBlock
+from hybridtask.model.system import build_system
 from hybridtask.run.reference import TaskProfiles, task_profiles
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Expr, ProfileSpec, Task
@@ -46,7 +42,6 @@ Array = NDArray[np.float64]
 
 TASKS = Path(__file__).resolve().parents[1] / "tasks"
 TASK_NAMES = [p.stem for p in sorted(TASKS.glob("*.yaml"))]
-LOGGED = ("crank_free_knob", "crank_fixed_knob", "valve_torque")  # MCAP written and read
 
 TRACKING_TOL = 1e-6  # s [m or rad]; λ relative to max(1, max |λ_des|)
 COUPLING_TOL = 1e-9  # ‖log(k(q)⁻¹Γ(s))‖, ‖J q̇ − T ṡ‖ [m/s]
@@ -60,91 +55,6 @@ BOLT_TOL = 1e-6  # [N·m]
 
 
 # ---------------------------------------------------------------------------- compiling
-
-
-@dataclass(frozen=True)
-class Run:
-    """One compile: its result, its system and profiles, and every sample as arrays."""
-
-    task: Task
-    result: CompileResult
-    system: ContactSystem
-    profiles: TaskProfiles
-    t: Array  # (N,)
-    q: Array  # (N, n)
-    qdot: Array
-    qddot: Array
-    u: Array
-    s: Array  # (N, e)
-    sdot: Array
-    sddot: Array
-    lambda_A: Array  # (N, d), caused by u (forward dynamics at the sample)
-    lambda_R: Array  # (N, 6 − e)
-    F: Array  # (N, 6), wrench by the robot on the environment
-    rhs: Array  # (N, 6), Q [λ_A; λ_R; s̈_K] − m of the sample's law
-    checks: dict[str, Array]  # per-sample check values
-    log: Path | None
-
-    def check(self, name: str) -> Any:
-        """The compile's result for check ``name``."""
-        by_name = {c.name: c for c in self.result.checks}
-        assert name in by_name, f"check {name} missing; have {sorted(by_name)}"
-        return by_name[name]
-
-
-def _stack(samples: list[CompiledSample]) -> dict[str, Any]:
-    def rows(get: Callable[[CompiledSample], Any]) -> Array:
-        return np.array([np.asarray(get(x), dtype=float) for x in samples])
-
-    names = list(samples[0].checks)
-    return {
-        "t": rows(lambda x: x.t), "q": rows(lambda x: x.state.q),
-        "qdot": rows(lambda x: x.state.qdot), "qddot": rows(lambda x: x.dynamics.qddot),
-        "u": rows(lambda x: x.control.u), "s": rows(lambda x: x.state.s),
-        "sdot": rows(lambda x: x.state.sdot), "sddot": rows(lambda x: x.dynamics.sddot),
-        "lambda_A": rows(lambda x: x.dynamics.lambda_A),
-        "lambda_R": rows(lambda x: x.dynamics.lambda_R), "F": rows(lambda x: x.dynamics.F),
-        "rhs": rows(lambda x: x.control.rhs),
-        "checks": {c: np.array([x.checks.get(c, np.nan) for x in samples]) for c in names},
-    }
-
-
-def _compile(task: Task, output: Path | None = None, objective: str | None = None) -> Run:
-    """``compile_task`` on ``task``, recording the samples it streams."""
-    recorded: list[CompiledSample] = []
-    seen: dict[str, Any] = {}
-    original = compiler_module.compile_blocks
-
-    def recording(system: ContactSystem, profiles: TaskProfiles,
-                  **kwargs: Any) -> Iterator[CompiledBlock]:
-        seen["system"], seen["profiles"] = system, profiles
-        for block in original(system, profiles, **kwargs):
-            recorded.extend(block.samples())
-            yield block
-
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(compiler_module, "compile_blocks", recording)
-        result = compile_task(task, output, objective=objective)
-    assert recorded and len(recorded) == result.samples, (
-        f"recorded {len(recorded)} of {result.samples} samples: compile_task no longer "
-        "streams through hybridtask.commands.compile.compile_blocks; update _compile")
-    return Run(task=task, result=result, system=seen["system"], profiles=seen["profiles"],
-               log=output, **_stack(recorded))
-
-
-@pytest.fixture(scope="module")
-def compiled(tmp_path_factory: pytest.TempPathFactory) -> Callable[[str], Run]:
-    """Each built-in task compiled once (lazily); the MCAP written for LOGGED tasks."""
-    folder = tmp_path_factory.mktemp("compile_physics")
-    cache: dict[str, Run] = {}
-
-    def get(name: str) -> Run:
-        if name not in cache:
-            out = folder / f"{name}.mcap" if name in LOGGED else None
-            cache[name] = _compile(load_task(TASKS / f"{name}.yaml"), out)
-        return cache[name]
-
-    return get
 
 
 def _logged(run: Run) -> dict[str, Array]:
@@ -169,12 +79,12 @@ def _logged(run: Run) -> dict[str, Array]:
 
 
 @pytest.fixture(scope="module")
-def logs(compiled: Callable[[str], Run]) -> Callable[[str], dict[str, Array]]:
+def logs(builtin_run: Callable[[str], Run]) -> Callable[[str], dict[str, Array]]:
     cache: dict[str, dict[str, Array]] = {}
 
     def get(name: str) -> dict[str, Array]:
         if name not in cache:
-            cache[name] = _logged(compiled(name))
+            cache[name] = _logged(builtin_run(name))
         return cache[name]
 
     return get
@@ -193,10 +103,10 @@ def _spread(count: int, total: int) -> Array:
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
-def test_tracking_on_nominal_model(name: str, compiled: Callable[[str], Run],
+def test_tracking_on_nominal_model(name: str, builtin_run: Callable[[str], Run],
                                    logs: Callable[[str], dict[str, Array]]) -> None:
     """λ = λ_des (force-driven λ_A, every λ_R), s = s_des (s_K, motion-mode s_D), coupling."""
-    run = compiled(name)
+    run = builtin_run(name)
     env, robot, profiles = run.system.environment, run.system.robot, run.profiles
     k = env.k
     assert len(run.t) == profiles.samples
@@ -245,10 +155,10 @@ def test_tracking_on_nominal_model(name: str, compiled: Callable[[str], Run],
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
-def test_qp_equality_residual(name: str, compiled: Callable[[str], Run]) -> None:
+def test_qp_equality_residual(name: str, builtin_run: Callable[[str], Run]) -> None:
     """‖J B⁻¹ u − rhs‖ ≤ 1e-8 at every sample (the compile's check) and, recomputed with a
     fresh RobotModel at the logged q, at 60 samples; the QP solved at every sample."""
-    run = compiled(name)
+    run = builtin_run(name)
     assert np.all(run.checks["qp_solved"] == 1.0), (
         f"QP not solved at t = {run.t[run.checks['qp_solved'] != 1.0][:5]}")
     worst_check = float(run.checks["qp_equality_residual"].max())
@@ -265,7 +175,7 @@ def test_qp_equality_residual(name: str, compiled: Callable[[str], Run]) -> None
 
 
 def test_posture_torques_are_the_weighted_least_norm_solution(
-        compiled: Callable[[str], Run]) -> None:
+        builtin_run: Callable[[str], Run]) -> None:
     """7-R arm, posture objective: where no torque bound is active, u is the closed form
 
         u* = u_ref + W⁻¹Aᵀ(A W⁻¹ Aᵀ)⁻¹(rhs − A u_ref),  A = J B⁻¹,  W = B⁻¹,
@@ -273,7 +183,7 @@ def test_posture_torques_are_the_weighted_least_norm_solution(
 
     computed here in numpy (generic formula, explicit inverses) from B, n, J of a fresh
     RobotModel at the logged (q, q̇)."""
-    run = compiled("crank_free_knob_arm7")
+    run = builtin_run("crank_free_knob_arm7")
     red = run.task.task.redundancy
     assert red.objective == "posture"
     robot = RobotModel.from_spec(run.task.robot)
@@ -339,7 +249,7 @@ def remark8_runs() -> dict[str, Run]:
         "Y_A(0.5)": _fixed_knob_variant(w_lin=1.0, alpha=0.5),
         "Y_A(0)": _fixed_knob_variant(w_lin=1.0, alpha=0.0),
     }
-    return {key: _compile(task) for key, task in variants.items()}
+    return {key: compile_recorded(task) for key, task in variants.items()}
 
 
 def _remark8_differences(runs: dict[str, Run], keys: list[str]) -> dict[str, tuple[float, float]]:
@@ -379,7 +289,7 @@ def test_remark8_same_torques_and_wrench(remark8_runs: dict[str, Run]) -> None:
         "Y_A(0.5)": _fixed_knob_variant(w_lin=1.0, alpha=0.5),
     }
     for key, variant in variants.items():
-        run = _compile(_same_wrench_task(variant, ref))
+        run = compile_recorded(_same_wrench_task(variant, ref))
         du = float(np.max(np.abs(run.u - ref.u)))
         dF = float(np.max(np.abs(run.F - ref.F)))
         assert du <= TORQUE_TOL and dF <= TORQUE_TOL, f"{key}: max|Δu| {du:.3g}, max|ΔF| {dF:.3g}"
@@ -420,11 +330,11 @@ def test_remark8_what_is_invariant(remark8_runs: dict[str, Run]) -> None:
 # --------------------------------------------------------- 4. force mode vs motion mode
 
 
-def test_force_mode_reproduces_motion_mode(compiled: Callable[[str], Run],
+def test_force_mode_reproduces_motion_mode(builtin_run: Callable[[str], Run],
                                            logs: Callable[[str], dict[str, Array]]) -> None:
     """crank_free_knob in motion mode (39); its logged λ_A(t) = f_t as a `samples` force
     profile in force mode (33): the same s_D(t) and u(t) (max abs over the samples)."""
-    motion_run = compiled("crank_free_knob")
+    motion_run = builtin_run("crank_free_knob")
     logged = logs("crank_free_knob")
     task = motion_run.task
     assert "s_D" in task.task.motion and not task.task.force
@@ -433,7 +343,7 @@ def test_force_mode_reproduces_motion_mode(compiled: Callable[[str], Run],
     force_task = dataclasses.replace(task, task=dataclasses.replace(
         task.task, motion={k: v for k, v in task.task.motion.items() if k != "s_D"},
         force={"f_t": profile}))
-    force_run = _compile(force_task)
+    force_run = compile_recorded(force_task)
     assert force_run.profiles.modes == ("force",)
     assert len(force_run.t) == len(logged["t"])
     i_D = motion_run.system.environment.names.index("s_D")
@@ -445,10 +355,10 @@ def test_force_mode_reproduces_motion_mode(compiled: Callable[[str], Run],
 # ------------------------------------------------- 5. redundancy: posture vs min torque
 
 
-def test_arm7_posture_bounds_joint_velocities(compiled: Callable[[str], Run]) -> None:
+def test_arm7_posture_bounds_joint_velocities(builtin_run: Callable[[str], Run]) -> None:
     """7-R arm on the crank, 10 s, posture objective: max |q̇_i|/limit_i ≤ 0.5, every check
     passes."""
-    run = compiled("crank_free_knob_arm7")
+    run = builtin_run("crank_free_knob_arm7")
     assert run.result.duration == pytest.approx(10.0)
     ratio = float(np.max(np.abs(run.qdot) / run.system.robot.velocity_limit))
     failed = [(c.name, c.value, c.tolerance) for c in run.result.checks if not c.passed]
@@ -483,11 +393,11 @@ def test_arm7_min_torque_joint_velocities_unbounded() -> None:
 # ------------------------------------------------------------------- 6. bolt fastening
 
 
-def test_valve_torque_is_the_desired_moment(compiled: Callable[[str], Run],
+def test_valve_torque_is_the_desired_moment(builtin_run: Callable[[str], Run],
                                             logs: Callable[[str], dict[str, Array]]) -> None:
     """valve_torque, force mode with λ_A,des = M/r: T_DᵀF (logged s, logged wrench) = r λ_A
     at every sample, and = M after the force ramp, to 1e-6 N·m."""
-    run = compiled("valve_torque")
+    run = builtin_run("valve_torque")
     logged = logs("valve_torque")
     task, env = run.task, run.system.environment
     M, r = task.parameters["M"], task.parameters["r"]
@@ -511,9 +421,9 @@ def test_valve_torque_is_the_desired_moment(compiled: Callable[[str], Run],
 
 
 @pytest.mark.parametrize("name", TASK_NAMES)
-def test_energy_balance_checks(name: str, compiled: Callable[[str], Run]) -> None:
+def test_energy_balance_checks(name: str, builtin_run: Callable[[str], Run]) -> None:
     """energy_balance_robot and energy_balance_environment (d > 0) ≤ 1e-6."""
-    run = compiled(name)
+    run = builtin_run(name)
     robot = run.check("energy_balance_robot")
     assert robot.value <= ENERGY_TOL and robot.passed, robot
     if run.system.environment.d:

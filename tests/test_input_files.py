@@ -80,7 +80,25 @@ def _refused(result: object, *words: str) -> str:
 # -- special files ---------------------------------------------------------------------------
 
 
+#: runs each command of argv[1] (a JSON list of argument lists) through the CLI in one process
+#: and prints a JSON list of [exit code, output]: one interpreter start for every FIFO case
+_FIFO_DRIVER = """
+import json, sys
+from typer.testing import CliRunner
+from hybridtask.cli import app
+def text(r):
+    try:
+        return r.output + r.stderr
+    except ValueError:  # stderr not captured separately
+        return r.output
+runs = [CliRunner().invoke(app, args) for args in json.loads(sys.argv[1])]
+print(json.dumps([[r.exit_code, text(r)] for r in runs]))
+"""
+
+
 def test_fifos_are_refused_without_blocking(ws: Path) -> None:
+    """Every input path that is a FIFO is refused without opening it (which would block): the
+    commands run in one subprocess, so that a hang fails the test after HANG_TIMEOUT."""
     os.mkfifo(ws / "pipe")
     cases = [
         (("validate", "pipe"), "task file pipe"),
@@ -89,8 +107,21 @@ def test_fifos_are_refused_without_blocking(ws: Path) -> None:
         (("inspect", "pipe"), "MCAP log pipe"),
         (("simulate", "t.yaml", "--torques", "pipe", "-o", "R"), "MCAP log pipe"),
     ]
-    for args, what in cases:
-        _refused(_command(ws, *args), what, "is a FIFO (named pipe), not a regular file")
+    argv = json.dumps([[str(a) for a in args] for args, _ in cases])
+    try:
+        done = subprocess.run([sys.executable, "-c", _FIFO_DRIVER, argv], capture_output=True,
+                              text=True, cwd=ws, check=False, timeout=HANG_TIMEOUT,
+                              stdin=subprocess.DEVNULL)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"a command on a FIFO still ran after {HANG_TIMEOUT} s: {argv}")
+    assert done.returncode == 0, done.stdout + done.stderr
+    results = json.loads(done.stdout)
+    assert len(results) == len(cases)
+    for (code, output), (args, what) in zip(results, cases, strict=True):
+        text = " ".join(output.split())
+        assert code == 2, (args, text)
+        assert what in text and "is a FIFO (named pipe), not a regular file" in text, (args, text)
+        assert "Traceback" not in text and "internal error" not in text, (args, text)
 
 
 @pytest.mark.parametrize(("path", "what"), [

@@ -99,8 +99,11 @@ def _map(r: SweepResult, x: str, y: str, figure: tuple[str, str] | None) -> byte
     kinds = sorted({k for k, o in zip(first, outcome, strict=True) if o != "ok"})
     for marker, kind in zip(_MARKERS * 10, kinds, strict=False):
         sel = np.array([k == kind and o != "ok" for k, o in zip(first, outcome, strict=True)])
-        ax.scatter(X[sel], Y[sel], marker=marker, s=60, facecolors="none" if marker != "x"
-                   else "red", edgecolors="red", label=f"failed: {kind}")
+        if marker == "x":  # an unfilled marker: its colour is its face colour
+            ax.scatter(X[sel], Y[sel], marker=marker, s=60, c="red", label=f"failed: {kind}")
+        else:
+            ax.scatter(X[sel], Y[sel], marker=marker, s=60, facecolors="none",
+                       edgecolors="red", label=f"failed: {kind}")
     if kinds:
         ax.legend(loc="best", fontsize=8)
     ax.set_xlabel(_label(x, units[x]))

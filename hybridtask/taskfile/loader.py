@@ -130,7 +130,7 @@ class _Loader(yaml.SafeLoader):
     def _fail(self, mark: Any, reason: str) -> TaskFileError:
         return TaskFileError(Location(self.file, mark.line + 1, mark.column + 1), reason)
 
-    def compose_node(self, parent: Node | None, index: Any) -> Node | None:
+    def compose_node(self, parent: Node | None, index: Any) -> Node:
         event = self.peek_event()
         if isinstance(event, AliasEvent):
             self.alias_count += 1
