@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import textwrap
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -23,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yaml
+from builtin_runs import Run
 from conftest import ROOT, TASKS, load_builtin
 from coupled_oracle import forward_dynamics
 from numpy.typing import NDArray
@@ -48,8 +50,12 @@ def _random_states(env: EnvironmentModel, rng: np.random.Generator, count: int
             for _ in range(count)]
 
 
-def _compiled(task: Task) -> dict[str, Array]:
-    """The torques u, the wrench F and the states of compile's whole trajectory."""
+def _compiled(task: Task, builtin_run: Callable[[str], Run]) -> dict[str, Array]:
+    """The torques u, the wrench F and the states of compile's whole trajectory (a built-in
+    task's from the session's compile)."""
+    if task.path.parent == TASKS:
+        run = builtin_run(task.path.stem)
+        return {"u": run.u, "F": run.F, "s": run.s, "q": run.q}
     system = build_system(task)
     parts: dict[str, list[Array]] = {"u": [], "F": [], "s": [], "q": []}
     for block in compile_blocks(system, task_profiles(task, system.environment)):
@@ -89,9 +95,10 @@ def test_urdf_object_has_the_lagrangian_terms(pair: tuple[Task, Task]) -> None:
         assert ea.potential - eb.potential == pytest.approx(offset, abs=EQUAL)
 
 
-def test_urdf_object_compiles_to_the_same_torques(pair: tuple[Task, Task]) -> None:
+def test_urdf_object_compiles_to_the_same_torques(pair: tuple[Task, Task],
+                                                  builtin_run: Callable[[str], Run]) -> None:
     """compile's torques and contact wrenches along the whole task, sample for sample."""
-    a, b = (_compiled(t) for t in pair)
+    a, b = (_compiled(t, builtin_run) for t in pair)
     assert a["u"].shape == b["u"].shape and len(a["u"]) > 1000
     for key in ("u", "F", "s", "q"):
         scale = max(1.0, float(np.max(np.abs(b[key]))))
@@ -258,14 +265,12 @@ def test_door_forward_dynamics_matches_the_kkt_oracle(door, quantity: str) -> No
     assert worst <= ORACLE, f"{quantity}: max rel. error {worst:.3g}"
 
 
-def test_door_energy_balance() -> None:
+def test_door_energy_balance(builtin_run: Callable[[str], Run]) -> None:
     """compile's energy balances of the d = 2 door close to 1e-6 (docs/model.md#energy-balance)."""
-    from hybridtask.commands.compile import compile_task
-
-    result = compile_task(load_builtin("door_lever"))
-    checks = {c.name: c for c in result.checks}
+    run = builtin_run("door_lever")
     for name in ("energy_balance_robot", "energy_balance_environment"):
-        assert checks[name].passed and checks[name].value <= 1e-6, (name, checks[name].value)
+        check = run.check(name)
+        assert check.passed and check.value <= 1e-6, (name, check.value)
 
 
 # --------------------------------------------------------------------------- numbers are inputs
