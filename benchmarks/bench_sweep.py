@@ -3,18 +3,23 @@
 In one run, on a base-placement sweep of the crank (validate + compile of the 4 s task per
 point, the base on a grid of ±0.1 m in x and y):
 
-- the per-point overhead beyond the work itself: the sweep in this process (``jobs=1``,
-  kernels warm) against ``validate_task`` + ``compile_task`` of the same points' tasks,
-  loaded beforehand, as a fraction of the latter (target ≤ 10 %);
+- the per-point overhead beyond the work itself: the marginal cost of a point in a sweep in
+  this process (``jobs=1``, kernels warm: a sweep of 3 × ``--overhead`` points minus one of
+  ``--overhead`` points, over the 2 × ``--overhead`` points between them) against
+  ``validate_task`` + ``compile_task`` of the same points' tasks, loaded beforehand, as a
+  fraction of the latter (target ≤ 10 %); the sweep's fixed cost (points, folders, table) is
+  printed apart. Best of ``--rounds`` rounds, interleaved, so that a slower spell of a shared
+  machine falls on both alike;
 - throughput [points/s] with 1 and 2 local processes and a 2-worker Dask ``LocalCluster``
   (when dask is installed), as ratios to 1 process (each from a fresh folder; the workers'
-  start and first kernel build included);
+  start and first kernel build included, the cluster's own start not);
 - with ``--points N`` (default 1000): the whole N-point sweep on every core, wall time
   (target 1,000 points ≤ 10 min on the 2-core machine); ``--points 0`` skips it.
 
 Usage::
 
-    python benchmarks/bench_sweep.py [--points 1000] [--subset 24] [--overhead 8] [--json]
+    python benchmarks/bench_sweep.py [--points 1000] [--subset 48] [--overhead 8] [--rounds 3]
+                                     [--json]
 """
 
 from __future__ import annotations
@@ -54,8 +59,9 @@ def _timed(fn: object) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--points", type=int, default=1000)
-    parser.add_argument("--subset", type=int, default=24, help="points of the throughput runs")
+    parser.add_argument("--subset", type=int, default=48, help="points of the throughput runs")
     parser.add_argument("--overhead", type=int, default=8, help="points of the overhead run")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of the overhead run")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
@@ -69,21 +75,28 @@ def main() -> None:
     out: dict[str, object] = {"cores": os.cpu_count()}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        # per-point overhead, in this process with warm kernels
-        small = _sweep_file(folder, args.overhead)
-        spec = load_sweep(small)
-        points = sweep_points(spec)
-        run_sweep(small, folder / "warm", jobs=1, report=False)  # builds the kernels once
+        # per-point overhead, in this process with warm kernels: a sweep's marginal point
+        few, many = _sweep_file(folder, args.overhead), _sweep_file(folder, 3 * args.overhead)
+        n_few, n_many = (len(sweep_points(load_sweep(f))) for f in (few, many))
+        run_sweep(few, folder / "warm", jobs=1, report=False)  # builds the kernels once
         tasks = []
-        for p in points:
-            f = folder / f"{p.hash}.yaml"
-            f.write_text(p.text)
-            tasks.append(load_task(f))
-        bare = sum(_timed(lambda t=t: (validate_task(t), compile_task(t))) for t in tasks)
-        swept = _timed(lambda: run_sweep(small, folder / "overhead", jobs=1, report=False))
-        out["overhead"] = {"points": len(points), "bare_s_per_point": bare / len(points),
-                           "sweep_s_per_point": swept / len(points),
-                           "overhead_fraction": swept / bare - 1.0}
+        for p in sweep_points(load_sweep(many)):
+            point_file = folder / f"{p.hash}.yaml"
+            point_file.write_text(p.text)
+            tasks.append(load_task(point_file))
+        bare, small, large = [], [], []
+        for r in range(args.rounds):
+            bare.append(sum(_timed(lambda t=t: (validate_task(t), compile_task(t)))
+                            for t in tasks) / len(tasks))
+            small.append(_timed(lambda r=r: run_sweep(few, folder / f"few{r}", jobs=1,
+                                                      report=False)))
+            large.append(_timed(lambda r=r: run_sweep(many, folder / f"many{r}", jobs=1,
+                                                      report=False)))
+        marginal = (min(large) - min(small)) / (n_many - n_few)
+        out["overhead"] = {"points": n_many - n_few, "bare_s_per_point": min(bare),
+                           "sweep_s_per_point": marginal,
+                           "fixed_s_per_sweep": min(small) - n_few * marginal,
+                           "overhead_fraction": marginal / min(bare) - 1.0}
         # throughput: 1 and 2 local processes, a 2-worker Dask LocalCluster
         subset = _sweep_file(folder, args.subset)
         n = len(sweep_points(load_sweep(subset)))
@@ -94,12 +107,11 @@ def main() -> None:
         try:
             from distributed import LocalCluster
 
-            def dask_run() -> None:
-                with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None) as cluster:
-                    run_sweep(subset, folder / "dask", scheduler=cluster.scheduler_address,
-                              report=False)
-            rates["dask_2"] = n / _timed(dask_run)
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster:
+                rates["dask_2"] = n / _timed(lambda: run_sweep(
+                    subset, folder / "dask", scheduler=cluster.scheduler_address,
+                    report=False))
         except ImportError:
             pass
         out["throughput_points_per_s"] = rates
@@ -113,10 +125,11 @@ def main() -> None:
         print(json.dumps(out, indent=2))
         return
     o = out["overhead"]
-    print(f"per point, {o['points']} points in this process: validate + compile "  # type: ignore[index]
-          f"{o['bare_s_per_point'] * 1e6:.0f} µs, through the sweep "  # type: ignore[index]
-          f"{o['sweep_s_per_point'] * 1e6:.0f} µs: overhead "  # type: ignore[index]
-          f"{100 * o['overhead_fraction']:+.1f} % (target ≤ 10 %)")  # type: ignore[index]
+    print(f"per point, {o['points']} marginal points in this process: validate + compile "  # type: ignore[index]
+          f"{o['bare_s_per_point'] * 1e3:.1f} ms, through the sweep "  # type: ignore[index]
+          f"{o['sweep_s_per_point'] * 1e3:.1f} ms: overhead "  # type: ignore[index]
+          f"{100 * o['overhead_fraction']:+.1f} % (target ≤ 10 %); the sweep's fixed cost "  # type: ignore[index]
+          f"{o['fixed_s_per_sweep'] * 1e3:.0f} ms")  # type: ignore[index]
     for k, v in rates.items():
         print(f"throughput {k}: {v:.3f} points/s ({out['throughput_ratio_to_1'][k]:.2f} × "  # type: ignore[index]
               "1 process)")
