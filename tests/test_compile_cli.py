@@ -202,20 +202,21 @@ def test_pymcap_doctor_accepts_the_log(short_log: Path) -> None:
 # -- 2. --json -------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["impedance_body", "table_slide"])
-def test_json_result_at_the_tasks_own_rate(name: str, tmp_path: Path) -> None:
-    """The unchanged task at its own rate (1 kHz): exit 0 and JSON only on stdout."""
-    out = tmp_path / f"{name}.mcap"
-    result = invoke("compile", TASKS / f"{name}.yaml", "-o", out, "--json")
+def test_json_result_at_the_tasks_own_rate(tmp_path: Path) -> None:
+    """The unchanged task at its own rate (1 kHz, 1 s of the crank, whose reactions make the
+    jamming check sigma_min_JtYR): exit 0 and JSON only on stdout."""
+    source = DATA / "crank_short.yaml"
+    out = tmp_path / "crank_short.mcap"
+    result = invoke("compile", source, "-o", out, "--json")
     assert result.exit_code == 0, result.output
     payload = json.loads(result.stdout)  # nothing else on stdout
     assert result.stdout.lstrip().startswith("{")
-    n = expected_samples(TASKS / f"{name}.yaml", 1000)
+    n = expected_samples(source, 1000)
     assert payload["passed"] is True
     assert payload["samples"] == n and payload["rate"] == 1000
     assert payload["output"] == str(out)
 
-    robot = RobotModel.from_spec(load_task(TASKS / f"{name}.yaml").robot)
+    robot = RobotModel.from_spec(load_task(source).robot)
     joints = payload["joints"]
     assert [j["name"] for j in joints] == list(robot.joint_names)
     np.testing.assert_array_equal([j["limit"] for j in joints], robot.effort_limit)
@@ -233,8 +234,8 @@ def test_json_result_at_the_tasks_own_rate(name: str, tmp_path: Path) -> None:
         assert c["passed"] is True, c
         assert c["time"] is None or 0.0 <= c["time"] <= (n - 1) / 1000
     names = {c["name"] for c in checks}
-    assert {"torque_limit_ratio", "coupling_residual", "sigma_min_JtYR" if name == "table_slide"
-            else "energy_balance_environment"} <= names
+    assert {"torque_limit_ratio", "coupling_residual", "sigma_min_JtYR",
+            "energy_balance_environment"} <= names
 
 
 # -- 3. reproducible -------------------------------------------------------------------------
