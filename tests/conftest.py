@@ -2,15 +2,20 @@
 
 With pytest-xdist a session is a worker's: each worker compiles a built-in task at most once,
 the first time one of its tests asks for it.
+
+Hypothesis runs derandomized (profile ``ci``): every run draws the same examples, so that CI
+passes or fails on the code, not on the draw. ``HYPOTHESIS_PROFILE=explore`` draws new ones.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
 from builtin_runs import Run, compile_recorded
+from hypothesis import settings
 
 from hybridtask.commands.validate import ValidationReport, validate_task
 from hybridtask.model.system import ContactSystem, build_system
@@ -20,6 +25,10 @@ from hybridtask.taskfile.spec import Task
 ROOT = Path(__file__).resolve().parent.parent
 TASKS = ROOT / "tasks"
 BUILTIN_TASKS = sorted(TASKS.glob("*.yaml"))
+settings.register_profile("ci", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
 PATH_RATE = 200.0  # [Hz]: the validate path check of the shared reports (compile's own loop)
 
 

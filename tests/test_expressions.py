@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import math
 
 import casadi
@@ -265,15 +266,25 @@ def _combine(children: st.SearchStrategy[str]) -> st.SearchStrategy[str]:
     return binary | unary
 
 
+def _python(node: ast.expr) -> float | None:
+    """CPython's value of a generated, numbers-only expression (never user input); None where
+    it raises or is not a finite float."""
+    try:
+        value = eval(compile(ast.Expression(node), "<generated>", "eval"), {"__builtins__": {}})
+    except (ZeroDivisionError, OverflowError):
+        return None
+    return value if isinstance(value, float) and math.isfinite(value) else None
+
+
 @settings(max_examples=300, deadline=None)
 @given(st.recursive(_numbers, _combine, max_leaves=12))
 def test_arithmetic_matches_python(text: str) -> None:
-    python_text = text.replace("^", "**")
-    try:
-        # The oracle: CPython itself on our own generated, numbers-only text (never user input).
-        expected = eval(compile(python_text, "<generated>", "eval"), {"__builtins__": {}})
-    except (ZeroDivisionError, OverflowError):
-        assume(False)
-    assume(isinstance(expected, float) and math.isfinite(expected))
+    """The oracle is CPython itself. A task's expression refuses a non-finite constant part
+    even where the whole is finite (0 / (1 / 1e-309)), so those texts are not compared."""
+    tree = ast.parse(text.replace("^", "**"), mode="eval")
+    expected = _python(tree.body)
+    assume(expected is not None)
+    assume(all(_python(node) is not None for node in ast.walk(tree.body)
+               if isinstance(node, ast.expr)))
     got = float(casadi.evalf(parse_expression(Expr(text, HERE), {})))
     assert got == pytest.approx(expected, rel=1e-9, abs=1e-12)

@@ -17,6 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers import cli_invoke, cli_output
 
+import hybridtask
 from hybridtask.errors import TaskFileError
 from hybridtask.model import robot_terms
 from hybridtask.run import kernel_cache
@@ -199,10 +200,19 @@ def test_random_axes_simulate_the_perturbed_plant(tmp_path: Path) -> None:
     rows = run_sweep(spec, tmp_path / "out", jobs=1).table.to_pylist()
     assert [r["outcome"] for r in rows] == ["ok", "ok"]
     assert all(0 < r["tracking.s_D.max"] < 1e-3 for r in rows)
-    point = (tmp_path / "out" / "points" / f"{rows[0]['hash']}.yaml").read_text()
+    point_file = tmp_path / "out" / "points" / f"{rows[0]['hash']}.yaml"
+    point = point_file.read_text()
     assert f"m_c: {values[0]['mass']!r}" in point and "y_A: " in point
     page = (tmp_path / "out" / "report.html").read_text()
     assert "empirical CDF" in page and page.count("data:image/png;base64,") == 3
+    assert f"<code>hybridtask simulate {point_file}</code>" in page
+
+    # the report's command alone reproduces the row: the plant and the hybrid controller
+    alone = hybridtask.simulate(point_file)
+    assert alone.controller == "hybrid"
+    tracking = alone.tracking()
+    assert tracking["s_D"]["max"] == rows[0]["tracking.s_D.max"]
+    assert tracking["f_c"]["max"] == rows[0]["tracking.f_c.max"]
 
 
 def _cli_sweep(sweep: Path, folder: Path, *options: str) -> subprocess.Popen[str]:

@@ -82,13 +82,20 @@ def _digest(path: Path) -> str:
 
 
 def sweep_points(spec: SweepSpec) -> list[Point]:
-    """The sweep's points with their task files (YAML text)."""
+    """The sweep's points with their task files (YAML text): the task with the sweep's
+    fixed values, the point's axis values and simulate's controller, so that each file
+    alone reproduces its point."""
     doc = load_document(spec.task)
     base = copy.deepcopy(doc.data) if isinstance(doc.data, dict) else {}
     inputs = _absolute_inputs(base, spec.task.parent)
     digests = {str(p): _digest(p) for p in inputs}
     for _, path, value in spec.fixed:
         apply_value(base, path, "set", value, doc.location(()))
+    if spec.run == "simulate" and spec.controller is not None:
+        # the point's file alone reproduces it: `hybridtask simulate points/<hash>.yaml`
+        simulate = base.setdefault("simulate", {})
+        if isinstance(simulate, dict):
+            simulate["controller"] = spec.controller
     points = []
     for index, values in enumerate(axis_values(spec)):
         data = copy.deepcopy(base)
