@@ -348,7 +348,8 @@ def compile_cmd(
     from hybridtask.model.robot_terms import build_phases
 
     out = output if output is not None else file.with_suffix(".mcap")
-    with (_Progress("compiling", enabled=not json_out, samples="compiling samples") as progress,
+    with (_Progress("building the model", enabled=not json_out, samples="compiling samples")
+          as progress,
           build_phases(progress.phase)):
         result = _run(lambda: compile_task(file, out, rate=rate, force=force,
                                            max_steps=max_steps, progress=progress,
@@ -529,7 +530,8 @@ def simulate(
     log = None if plan is None else folder / "simulation.mcap"
     created = not folder.exists()
     try:
-        with (_Progress("simulating", enabled=not json_out) as progress,
+        with (_Progress("building the model", enabled=not json_out, samples="simulating")
+              as progress,
               build_phases(progress.phase)):
             result = _run(lambda: simulate_task(task, options, progress=progress, log=log,
                                                 force=force), json_out)

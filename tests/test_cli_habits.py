@@ -49,3 +49,21 @@ def test_bounds_read_the_same_in_json_as_in_tables() -> None:
     assert bounds == {"≤", "≥"}
     table = cli_invoke("validate", "--path-rate", "50", task).stdout
     assert "≤" in table and "≥" in table
+
+
+def test_the_progress_bar_names_each_phase() -> None:
+    """Before the first sample the bar says what runs (the model's build, then code
+    generation and gcc when the kernels are not cached), then counts the samples."""
+    from hybridtask.cli import _Progress
+
+    progress = _Progress("building the model", enabled=False, samples="compiling samples")
+    shown = progress._bar.tasks[0]
+    assert shown.description == "building the model" and shown.total is None
+    for phase in ("generating code", "compiling with gcc"):
+        progress.phase(phase)
+        assert shown.description == phase
+    progress(64, 4001)
+    assert shown.description == "compiling samples" and shown.total == 4001
+    assert shown.fields["count"] == "64/4001 samples"
+    progress.phase("compiling with gcc")  # a late phase does not relabel the samples
+    assert shown.description == "compiling samples"
