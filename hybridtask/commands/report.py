@@ -325,10 +325,6 @@ def png_bytes(figure: Figure) -> bytes:
     return buffer.getvalue()
 
 
-def _num(x: float) -> float | str:
-    return x if math.isfinite(x) else str(x)
-
-
 def summary_of(r: SimulationResult) -> dict[str, object]:
     """The JSON summary (``schemas/summary.schema.json``)."""
     peaks = np.max(np.abs(r.u), axis=0) if len(r.u) else np.zeros(len(r.joint_names))
@@ -351,8 +347,7 @@ def summary_of(r: SimulationResult) -> dict[str, object]:
                    "residual_robot": float(r.energy_residual[-1, 0]) if len(r.t) else 0.0,
                    "residual_environment": float(r.energy_residual[-1, 1]) if len(r.t)
                    else 0.0},
-        "checks": [{k: (_num(v) if isinstance(v, float) else v) for k, v in c.to_dict().items()}
-                   for c in r.checks],
+        "checks": [c.to_dict() for c in r.checks],  # non-finite numbers as strings
     }
 
 

@@ -32,6 +32,7 @@ from hybridtask.outputs import (
     make_folder,
     plan_output,
     raise_if_interrupted,
+    remove_output,
     temporaries_of,
     written_by_hybridtask,
 )
@@ -264,7 +265,7 @@ def run_sweep(sweep: str | Path | SweepSpec, output: str | Path, *, jobs: int | 
         progress(done, total)
     if pending:  # a table or report of an earlier run would pose as this one's until it ends
         for name in ("results.parquet", "results.csv", "report.html"):
-            files[name].path.unlink(missing_ok=True)
+            remove_output(files[name])
     journal = _Journal(files["points.jsonl"], spec.name)
 
     def record(job: PointJob, row: dict[str, Any]) -> None:
