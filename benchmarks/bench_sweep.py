@@ -3,13 +3,13 @@
 In one run, on a base-placement sweep of the crank (validate + compile of the 4 s task per
 point, the base on a grid of ±0.1 m in x and y):
 
-- the per-point overhead beyond the work itself: the marginal cost of a point in a sweep in
-  this process (``jobs=1``, kernels warm: a sweep of 3 × ``--overhead`` points minus one of
-  ``--overhead`` points, over the 2 × ``--overhead`` points between them) against
-  ``validate_task`` + ``compile_task`` of the same points' tasks, loaded beforehand, as a
-  fraction of the latter (target ≤ 10 %); the sweep's fixed cost (points, folders, table) is
-  printed apart. Best of ``--rounds`` rounds, interleaved, so that a slower spell of a shared
-  machine falls on both alike;
+- a worker's per-point overhead beyond the work itself (task loading, system build, reuse of
+  the kernels, the row's figures): ``run_point`` of each point (which loads its task file)
+  against ``validate_task`` + ``compile_task`` of the same task loaded beforehand, timed in
+  pairs one right after the other (kernels warm, in this process), so that a slower spell of
+  a shared machine falls on both halves of a pair; the median of the pairs' ratios over
+  ``--rounds`` passes of 3 × ``--overhead`` points, plus the sweep's own expansion of the
+  points (``sweep_points``) per point, as a fraction of the work (target ≤ 10 %);
 - throughput [points/s] with 1 and 2 local processes and a 2-worker Dask ``LocalCluster``
   (when dask is installed), as ratios to 1 process (each from a fresh folder; the workers'
   start and first kernel build included, the cluster's own start not);
@@ -18,7 +18,7 @@ point, the base on a grid of ±0.1 m in x and y):
 
 Usage::
 
-    python benchmarks/bench_sweep.py [--points 1000] [--subset 48] [--overhead 8] [--rounds 3]
+    python benchmarks/bench_sweep.py [--points 1000] [--subset 48] [--overhead 8] [--rounds 2]
                                      [--json]
 """
 
@@ -28,6 +28,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -61,7 +62,7 @@ def main() -> None:
     parser.add_argument("--points", type=int, default=1000)
     parser.add_argument("--subset", type=int, default=48, help="points of the throughput runs")
     parser.add_argument("--overhead", type=int, default=8, help="points of the overhead run")
-    parser.add_argument("--rounds", type=int, default=3, help="rounds of the overhead run")
+    parser.add_argument("--rounds", type=int, default=2, help="passes of the overhead pairs")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
 
@@ -70,39 +71,43 @@ def main() -> None:
     from hybridtask.study import run_sweep
     from hybridtask.study.points import sweep_points
     from hybridtask.study.spec import load_sweep
+    from hybridtask.study.worker import PointJob, run_point
     from hybridtask.taskfile import load_task
 
     out: dict[str, object] = {"cores": os.cpu_count()}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        # per-point overhead, in this process with warm kernels: a sweep's marginal point
-        few, many = _sweep_file(folder, args.overhead), _sweep_file(folder, 3 * args.overhead)
-        n_few, n_many = (len(sweep_points(load_sweep(f))) for f in (few, many))
-        run_sweep(few, folder / "warm", jobs=1, report=False)  # builds the kernels once
-        tasks = []
-        for p in sweep_points(load_sweep(many)):
+        # a worker's per-point overhead, in this process with warm kernels, in pairs
+        many = _sweep_file(folder, 3 * args.overhead)
+        spec = load_sweep(many)
+        expand = _timed(lambda: sweep_points(spec))
+        points = sweep_points(spec)
+        jobs, tasks = [], []
+        for p in points:
             point_file = folder / f"{p.hash}.yaml"
             point_file.write_text(p.text)
+            jobs.append(PointJob(p.index, p.hash, str(point_file), spec.run, spec.controller,
+                                 spec.keep))
             tasks.append(load_task(point_file))
-        bare, small, large = [], [], []
-        for r in range(args.rounds):
-            bare.append(sum(_timed(lambda t=t: (validate_task(t), compile_task(t)))
-                            for t in tasks) / len(tasks))
-            small.append(_timed(lambda r=r: run_sweep(few, folder / f"few{r}", jobs=1,
-                                                      report=False)))
-            large.append(_timed(lambda r=r: run_sweep(many, folder / f"many{r}", jobs=1,
-                                                      report=False)))
-        marginal = (min(large) - min(small)) / (n_many - n_few)
-        out["overhead"] = {"points": n_many - n_few, "bare_s_per_point": min(bare),
-                           "sweep_s_per_point": marginal,
-                           "fixed_s_per_sweep": min(small) - n_few * marginal,
-                           "overhead_fraction": marginal / min(bare) - 1.0}
+        run_point(jobs[0])  # builds the kernels once
+        bare, ratios = [], []
+        for _ in range(args.rounds):
+            for job, task in zip(jobs, tasks, strict=True):
+                work = _timed(lambda t=task: (validate_task(t), compile_task(t)))
+                ratios.append(_timed(lambda j=job: run_point(j)) / work)
+                bare.append(work)
+        work_s = statistics.median(bare)
+        worker = statistics.median(ratios) - 1.0
+        out["overhead"] = {"pairs": len(ratios), "work_s_per_point": work_s,
+                           "worker_fraction": worker,
+                           "points_s_per_point": expand / len(points),
+                           "overhead_fraction": worker + expand / len(points) / work_s}
         # throughput: 1 and 2 local processes, a 2-worker Dask LocalCluster
         subset = _sweep_file(folder, args.subset)
         n = len(sweep_points(load_sweep(subset)))
         rates: dict[str, float] = {}
-        for jobs in (1, 2):
-            rates[f"local_{jobs}"] = n / _timed(lambda j=jobs: run_sweep(
+        for workers in (1, 2):
+            rates[f"local_{workers}"] = n / _timed(lambda j=workers: run_sweep(
                 subset, folder / f"local{j}", jobs=j, report=False))
         try:
             from distributed import LocalCluster
@@ -125,11 +130,11 @@ def main() -> None:
         print(json.dumps(out, indent=2))
         return
     o = out["overhead"]
-    print(f"per point, {o['points']} marginal points in this process: validate + compile "  # type: ignore[index]
-          f"{o['bare_s_per_point'] * 1e3:.1f} ms, through the sweep "  # type: ignore[index]
-          f"{o['sweep_s_per_point'] * 1e3:.1f} ms: overhead "  # type: ignore[index]
-          f"{100 * o['overhead_fraction']:+.1f} % (target ≤ 10 %); the sweep's fixed cost "  # type: ignore[index]
-          f"{o['fixed_s_per_sweep'] * 1e3:.0f} ms")  # type: ignore[index]
+    print(f"per point, {o['pairs']} pairs in this process: validate + compile "  # type: ignore[index]
+          f"{o['work_s_per_point'] * 1e3:.1f} ms (median); a worker's point "  # type: ignore[index]
+          f"{100 * o['worker_fraction']:+.1f} % (median ratio), the sweep's expansion of the "  # type: ignore[index]
+          f"points {o['points_s_per_point'] * 1e3:.1f} ms a point: overhead "  # type: ignore[index]
+          f"{100 * o['overhead_fraction']:+.1f} % (target ≤ 10 %)")  # type: ignore[index]
     for k, v in rates.items():
         print(f"throughput {k}: {v:.3f} points/s ({out['throughput_ratio_to_1'][k]:.2f} × "  # type: ignore[index]
               "1 process)")
