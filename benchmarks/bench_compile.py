@@ -2,15 +2,17 @@
 
 For each task it measures, in one run:
 
-- compile throughput [samples/s], best of ``--rounds`` rounds over all tasks in turn:
+- compile throughput [samples/s], in ``--rounds`` rounds over all tasks in turn:
   ``compile_task`` without output and with the MCAP log
   written to a temporary folder, end to end (setup included) and per sample in the steady
   state (between the first and the last progress callback);
-- the Python-call floor per sample: 5 × (one ``RobotModel.terms(q, q̇)`` — Pinocchio's
-  computeAllTerms, frame Jacobian and classical J̇q̇ — and one 6×6 ``np.linalg.solve``), the
-  law's evaluation and the four of an RK4 step, timed with ``time.perf_counter`` over ≥ 2000
-  repetitions at states of the compiled trajectory (read back from its MCAP log);
-- the ratio of the steady-state time per sample to that floor;
+- the Python-call floor per sample, timed just before the task's compiles in every round:
+  5 × (one ``RobotModel.terms(q, q̇)`` — Pinocchio's computeAllTerms, frame Jacobian and
+  classical J̇q̇ — and one 6×6 ``np.linalg.solve``), the law's evaluation and the four of
+  an RK4 step, timed with ``time.perf_counter`` over ≥ 2000 repetitions at states of the
+  compiled trajectory (read back from its MCAP log);
+- the ratio of the steady-state time per sample to that floor, within each round; the
+  medians of the rounds are reported (and the range of the crank's ratio with its log);
 - with ``--hour``: the crank task held for one hour at its rate (3.6 M samples at 1 kHz)
   compiled with the MCAP log in a fresh process: wall time, peak RSS, MCAP bytes;
 - peak memory (maxrss growth over the compile, each in a fresh ``python -c`` subprocess) for
@@ -32,6 +34,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -166,42 +169,48 @@ def _states(log_path: Path, count: int) -> tuple[np.ndarray, ...]:
             env["s_dot"][idx])
 
 
-def floor(path: Path, log_path: Path, repeats: int) -> dict[str, float]:
-    """Per-sample time of the unavoidable calls at the task's own states [µs]."""
-    system = build_system(load_task(path))
-    robot, env = system.robot, system.environment
-    q, qd, s, sd = _states(log_path, 200)
-    k = len(q)
-    rng = np.random.default_rng(0)
-    # A 6×6 system like (25)'s Q: J B⁻¹ Jᵀ at the state, made well conditioned.
-    mats, rhs = [], []
-    for i in range(k):
-        rt = robot.terms(q[i], qd[i])
-        mats.append(rt.J @ np.linalg.solve(rt.B, rt.J.T) + np.eye(6))
-        rhs.append(rng.standard_normal(6))
-    order = [i % k for i in range(repeats)]
+class Floor:
+    """The Python-call floor of a task at its own states: built once, timed in every round."""
 
-    def run(fn: Any) -> float:
-        for i in order[: min(200, repeats)]:  # warm up
-            fn(i)
-        start = time.perf_counter()
-        for i in order:
-            fn(i)
-        return 1e6 * (time.perf_counter() - start) / repeats
+    def __init__(self, path: Path, log_path: Path) -> None:
+        system = build_system(load_task(path))
+        self.robot, self.env = system.robot, system.environment
+        self.q, self.qd, self.s, self.sd = _states(log_path, 200)
+        rng = np.random.default_rng(0)
+        # A 6×6 system like (25)'s Q: J B⁻¹ Jᵀ at the state, made well conditioned.
+        self.mats, self.rhs = [], []
+        for q, qd in zip(self.q, self.qd, strict=True):
+            rt = self.robot.terms(q, qd)
+            self.mats.append(rt.J @ np.linalg.solve(rt.B, rt.J.T) + np.eye(6))
+            self.rhs.append(rng.standard_normal(6))
 
-    def five_evaluations(i: int) -> None:
-        for _ in range(5):  # the law's evaluation and the RK4 step's four
-            robot.terms(q[i], qd[i])
-            np.linalg.solve(mats[i], rhs[i])
+    def measure(self, repeats: int) -> dict[str, float]:
+        """Per-sample time of the unavoidable calls [µs], ``repeats`` times each."""
+        robot, env, q, qd, s, sd = self.robot, self.env, self.q, self.qd, self.s, self.sd
+        mats, rhs = self.mats, self.rhs
+        order = [i % len(q) for i in range(repeats)]
 
-    return {
-        "repeats": repeats,
-        "states": k,
-        "robot_terms_us": run(lambda i: robot.terms(q[i], qd[i])),
-        "environment_terms_us": run(lambda i: env.terms(s[i], sd[i])),
-        "solve_6x6_us": run(lambda i: np.linalg.solve(mats[i], rhs[i])),
-        "floor_us": run(five_evaluations),
-    }
+        def run(fn: Any) -> float:
+            for i in order[: min(200, repeats)]:  # warm up
+                fn(i)
+            start = time.perf_counter()
+            for i in order:
+                fn(i)
+            return 1e6 * (time.perf_counter() - start) / repeats
+
+        def five_evaluations(i: int) -> None:
+            for _ in range(5):  # the law's evaluation and the RK4 step's four
+                robot.terms(q[i], qd[i])
+                np.linalg.solve(mats[i], rhs[i])
+
+        return {
+            "repeats": repeats,
+            "states": len(q),
+            "robot_terms_us": run(lambda i: robot.terms(q[i], qd[i])),
+            "environment_terms_us": run(lambda i: env.terms(s[i], sd[i])),
+            "solve_6x6_us": run(lambda i: np.linalg.solve(mats[i], rhs[i])),
+            "floor_us": run(five_evaluations),
+        }
 
 
 def memory(path: Path, factor: float, rate: float, trace: bool) -> dict[str, Any]:
@@ -215,32 +224,54 @@ def memory(path: Path, factor: float, rate: float, trace: bool) -> dict[str, Any
     return dict(json.loads(run.stdout.strip().splitlines()[-1]))
 
 
+def _medians(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The median of every number of a task's rounds (the other values of the first)."""
+    out = dict(runs[0])
+    for key, value in out.items():
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            out[key] = statistics.median(r[key] for r in runs)
+    return out
+
+
 def bench_tasks(files: Sequence[Path], repeats: int, rounds: int) -> list[dict[str, Any]]:
-    """Every task's rates, best of ``rounds`` rounds over all tasks in turn (so a slower
-    spell of a shared machine falls on every task alike), then its floor."""
+    """Every task's rates and its floor, timed back to back in each of ``rounds`` rounds over
+    all tasks in turn. A ratio is taken within a round (the task against its floor, against
+    the crank) and its median over the rounds is reported: a slower spell of the shared
+    machine then falls on both sides of a ratio alike."""
     first = {}
-    for f in files:  # the first compile: kernels built (or read from gcc's disk cache)
-        start = time.perf_counter()
-        compile_task(f, None)
-        first[f] = time.perf_counter() - start
     runs: dict[Path, dict[str, list[dict[str, Any]]]] = {
-        f: {"no_output": [], "mcap": []} for f in files}
+        f: {"floor": [], "no_output": [], "mcap": []} for f in files}
     with tempfile.TemporaryDirectory() as folder:
+        floors = {}
+        for f in files:  # the first compile: kernels built (or read from gcc's disk cache)
+            log = Path(folder) / f"{f.stem}.mcap"
+            start = time.perf_counter()
+            compile_task(f, log)
+            first[f] = time.perf_counter() - start
+            floors[f] = Floor(f, log)
         for k in range(rounds):
             print(f"round {k + 1}/{rounds} …", file=sys.stderr, flush=True)
             for f in files:
-                log = Path(folder) / f"{f.stem}.mcap"
+                runs[f]["floor"].append(floors[f].measure(repeats))
                 runs[f]["no_output"].append(time_compile(f, None))
-                runs[f]["mcap"].append(time_compile(f, log))
-        out = []
-        for f in files:
-            best = {kind: min(r, key=lambda x: x["steady_us_per_sample"])
-                    for kind, r in runs[f].items()}
-            fl = floor(f, Path(folder) / f"{f.stem}.mcap", repeats)
-            out.append({"task": f.stem, "first_compile_seconds": first[f], **best, "floor": fl,
-                        "ratio_no_output": best["no_output"]["steady_us_per_sample"]
-                        / fl["floor_us"],
-                        "ratio_mcap": best["mcap"]["steady_us_per_sample"] / fl["floor_us"]})
+                runs[f]["mcap"].append(time_compile(f, Path(folder) / f"{f.stem}.mcap"))
+    crank = next((f for f in files if f.stem == CRANK), None)
+    out = []
+    for f in files:
+        r = runs[f]
+        ratios = {kind: [run["steady_us_per_sample"] / fl["floor_us"]
+                         for run, fl in zip(r[kind], r["floor"], strict=True)]
+                  for kind in ("no_output", "mcap")}
+        to_crank = [float("nan")] * 2 if crank is None else [statistics.median(
+            run["steady_us_per_sample"] / c["steady_us_per_sample"]
+            for run, c in zip(r[kind], runs[crank][kind], strict=True))
+            for kind in ("no_output", "mcap")]
+        out.append({"task": f.stem, "first_compile_seconds": first[f],
+                    **{kind: _medians(r[kind]) for kind in r},
+                    "ratio_no_output": statistics.median(ratios["no_output"]),
+                    "ratio_mcap": statistics.median(ratios["mcap"]),
+                    "ratio_mcap_range": [min(ratios["mcap"]), max(ratios["mcap"])],
+                    "to_crank": to_crank})
     return out
 
 
@@ -257,13 +288,11 @@ def _table(head: Sequence[str], sub: Sequence[str], rows: list[Sequence[str]]) -
 CRANK = "crank_free_knob"
 
 
-def _to_crank(r: dict[str, Any], results: list[dict[str, Any]]) -> tuple[float, float]:
-    """The task's steady µs per sample over the crank's (no output, MCAP); NaN without it."""
-    crank = next((c for c in results if c["task"] == CRANK), None)
-    if crank is None:
-        return (float("nan"), float("nan"))
-    return tuple(r[k]["steady_us_per_sample"] / crank[k]["steady_us_per_sample"]
-                 for k in ("no_output", "mcap"))  # type: ignore[return-value]
+def _to_crank(r: dict[str, Any]) -> tuple[float, float]:
+    """The task's steady µs per sample over the crank's in the same round, median of the
+    rounds (no output, MCAP); NaN without the crank."""
+    no, mcap = r["to_crank"]
+    return no, mcap
 
 
 def targets(results: list[dict[str, Any]], hour: dict[str, Any] | None) -> list[str]:
@@ -279,10 +308,11 @@ def targets(results: list[dict[str, Any]], hour: dict[str, Any] | None) -> list[
             (f"{CRANK} without the log ≥ 40,000 samples/s",
              f"{no['steady_samples_per_second']:,.0f}", no["steady_samples_per_second"]
              >= 40_000),
-            (f"{CRANK} with the log ≤ 1.0 × the Python-call floor", f"{crank['ratio_mcap']:.2f}",
-             crank["ratio_mcap"] <= 1.0)]
-        worst = max(results, key=lambda r: max(_to_crank(r, results)))
-        ratio = max(_to_crank(worst, results))
+            (f"{CRANK} with the log ≤ 1.0 × the Python-call floor",
+             f"{crank['ratio_mcap']:.2f} (rounds {crank['ratio_mcap_range'][0]:.2f}–"
+             f"{crank['ratio_mcap_range'][1]:.2f})", crank["ratio_mcap"] <= 1.0)]
+        worst = max(results, key=lambda r: max(_to_crank(r)))
+        ratio = max(_to_crank(worst))
         rows.append(("every built-in task ≤ 1.5 × the crank's µs/sample",
                      f"{ratio:.2f} ({worst['task']})", ratio <= 1.5))
     if hour is not None and "error" not in hour:
@@ -315,7 +345,7 @@ def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                      f"{fl['floor_us']:.1f}", f"{fl['robot_terms_us']:.1f}",
                      f"{fl['environment_terms_us']:.1f}", f"{fl['solve_6x6_us']:.1f}",
                      f"{r['ratio_no_output']:.1f}", f"{r['ratio_mcap']:.1f}",
-                     *(f"{x:.2f}" for x in _to_crank(r, results))))
+                     *(f"{x:.2f}" for x in _to_crank(r))))
     lines += _table(
         ("task", "samples", "rate", "samples/s", "samples/s", "µs/sample", "µs/sample",
          "floor", "robot", "env", "solve", "ratio", "ratio", "× crank", "× crank"),
@@ -327,8 +357,9 @@ def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
               "and classical J̇q̇ — + one 6×6 np.linalg.solve), the law's evaluation and the "
               f"RK4 step's four, called from Python ({meta['repeats']} repetitions at states "
               "of the task); ratio = µs/sample / floor. robot, env, solve: one call each.",
-              f"× crank: µs/sample / crank_free_knob's. Best of {meta['rounds']} rounds over "
-              "all tasks in turn."]
+              f"× crank: µs/sample / crank_free_knob's. {meta['rounds']} rounds over all "
+              "tasks in turn, each task's floor timed just before its compiles: the medians of "
+              "the rounds (ratios within a round)."]
     mem_rows: list[Sequence[str]] = []
     for r in results:
         m = r.get("memory")
@@ -369,8 +400,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="rate of the memory runs [Hz] (default 250; 0: the task's)")
     parser.add_argument("--repeats", type=int, default=2000,
                         help="repetitions of the floor timing (default 2000, at least 2000)")
-    parser.add_argument("--rounds", type=int, default=3,
-                        help="timing rounds over all tasks in turn; the best is kept (3)")
+    parser.add_argument("--rounds", type=int, default=5,
+                        help="timing rounds over all tasks in turn; medians are reported (5)")
     parser.add_argument("--jobs", type=int, default=2,
                         help="memory subprocesses run in parallel (default 2)")
     parser.add_argument("--no-memory", action="store_true", help="skip the memory runs")

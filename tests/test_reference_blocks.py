@@ -212,3 +212,28 @@ def test_a_term_not_finite_is_blamed_as_before(tmp_path) -> None:  # type: ignor
     _assert_same(got, expected)
     assert 1 < len(got) < profiles.samples
     assert str(error) == str(oracle_error) and "sqrt(0.05 - s_D)" in str(error)
+
+
+def test_regular_mix_in_closed_form_agrees_with_the_svd() -> None:
+    """The 2×2 regularity test of the mix (σ_min > 1e-12 σ_max, closed form) decides as the
+    SVD does, on matrices of every scale and with σ_min/σ_max on both sides of 1e-12."""
+    from hybridtask.run.reference import _regular, _singular_values
+
+    rng = np.random.default_rng(7)
+    n = 4000
+    u = np.linalg.qr(rng.standard_normal((n, 2, 2)))[0]
+    v = np.linalg.qr(rng.standard_normal((n, 2, 2)))[0]
+    ratio = 10.0 ** rng.uniform(-14.0, -10.0, n)
+    ratio[: n // 4] = 10.0 ** rng.uniform(-3.0, 0.0, n // 4)
+    scale = 10.0 ** rng.uniform(-4.0, 4.0, n)
+    sigma = np.stack((scale, scale * ratio), axis=1)
+    A = u @ (sigma[:, :, None] * v)
+    sv = _singular_values(A)
+    expected = sv[:, -1] > 1e-12 * sv[:, 0]
+    assert expected.any() and not expected.all()
+    # away from the threshold by the SVD's own rounding, both decide alike
+    clear = np.abs(np.log10(sv[:, -1] / sv[:, 0]) + 12.0) > 1e-3
+    assert np.array_equal(_regular(A)[clear], expected[clear])
+    special = np.array([[[np.nan, 0.0], [0.0, 1.0]], [[np.inf, 0.0], [0.0, 1.0]],
+                        np.zeros((2, 2)), np.eye(2)])
+    assert _regular(special).tolist() == [False, False, False, True]

@@ -565,7 +565,8 @@ def test_link_poses_placement_is_an_input(tmp_path: Path, monkeypatch: pytest.Mo
 
 
 def test_quaternions_of_a_block_are_eigens_algorithm() -> None:
-    """numpy's quaternions of a stack: bit for bit pin.Quaternion(R).coeffs(), every branch."""
+    """The quaternions of a stack (se3.quaternion_of evaluated on the block): bit for bit
+    pin.Quaternion(R).coeffs(), every branch."""
     from hybridtask.model.se3 import quaternions
 
     rng = np.random.default_rng(4)

@@ -159,3 +159,43 @@ def test_bad_scene_is_an_input_error_at_its_field(tmp_path: Path, old: str, new:
     error = json.loads(result.stdout)["error"]
     assert error["file"].endswith("bad.yaml") and error["line"] is not None
     assert (error["field"] or "").startswith(field), error
+
+
+def _arrow_oracle(origin: np.ndarray, vector: np.ndarray, scale: float) -> np.ndarray:
+    """An arrow's 9 numbers by hand: the half-way quaternion from x to the vector's
+    direction (a half turn about z for −x, x for a zero vector), lengths |v| scale."""
+    norm = float(np.linalg.norm(vector))
+    d = vector / norm if norm > 0 else np.array([1.0, 0.0, 0.0])
+    q = (np.array([0.0, 0.0, 1.0, 0.0]) if d[0] <= -1.0 + 1e-12
+         else np.array([0.0, -d[2], d[1], 1.0 + d[0]]))
+    q = q / np.linalg.norm(q)
+    return np.concatenate((origin, q, [(1.0 - HEAD) * norm * scale, HEAD * norm * scale]))
+
+
+def test_scene_numbers_of_a_block() -> None:
+    """The compiled /scene numbers: each arrow's pose turns x onto its vector (the oracle's
+    quaternion, zero and −x vectors included) at C, and a shape's pose follows s."""
+    from hybridtask.log.scene import scene_doubles, scene_geometry
+    from hybridtask.model.system import build_system
+
+    task = load_task(CRANK)
+    env = build_system(task).environment
+    geometry = scene_geometry(env)
+    scale = task.environment.scene_scale
+    rng = np.random.default_rng(3)
+    n = 40
+    s, contact = rng.standard_normal((n, env.e)), rng.standard_normal((n, 3))
+    F, F_desired = rng.standard_normal((n, 6)), rng.standard_normal((n, 6))
+    F[0], F[1, :3], F[2, 3:], F_desired[3, :3] = 0.0, [-2.0, 0.0, 0.0], [-1.0, 1e-9, 0.0], 0.0
+    out = scene_doubles(geometry, scale, s, contact, F, F_desired)
+    assert out.shape == (n, geometry.scene.width)
+    for i in range(n):
+        for k, (vector, factor) in enumerate(((F[i, :3], scale.force), (F[i, 3:], scale.torque),
+                                              (F_desired[i, :3], scale.force))):
+            np.testing.assert_allclose(out[i, 9 * k:9 * k + 9],
+                                       _arrow_oracle(contact[i], vector, factor),
+                                       rtol=0, atol=1e-15)
+    # the shapes' poses are those of s alone, not of the wrenches
+    again = scene_doubles(geometry, scale, s, contact[::-1], F[::-1], F_desired[::-1])
+    np.testing.assert_array_equal(out[:, 27:], again[:, 27:])
+    assert geometry.scene.shapes and not np.array_equal(out[0, 27:], out[1, 27:])

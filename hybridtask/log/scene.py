@@ -6,8 +6,9 @@ robot applies on the environment, of length |f| × ``scene_scale.force`` [m/N]; 
 torque, |m| × ``scene_scale.torque`` [m/(N·m)]; one along the desired force (compile: the
 commanded F = Y_A λ_A + Y_R λ_R; simulate: Y_A λ_A,des + Y_R λ_R,des of the profiles), in
 another colour. Then every shape of ``environment.scene`` (cylinder, cube, arrow), placed in
-``world`` by a compiled CasADi function of (s, p). Every entity is in frame ``world``, stamped
-with the sample's time, with the id :data:`ARROWS` or ``environment_<i>``.
+``world`` at s. All of it is one CasADi function of a sample (:class:`SceneGeometry`). Every
+entity is in frame ``world``, stamped with the sample's time, with the id :data:`ARROWS` or
+``environment_<i>``.
 """
 
 from __future__ import annotations
@@ -31,8 +32,8 @@ from hybridtask.model.buffered import BufferedFunction
 from hybridtask.model.environment import EnvironmentModel, elementary_rotation
 from hybridtask.taskfile.spec import SceneScale
 
-__all__ = ["ARROWS", "SCENE_UPDATE", "Scene", "SceneGeometry", "SceneTopic", "arrow_doubles",
-           "desired_wrench", "scene_doubles", "scene_geometry", "scene_topic"]
+__all__ = ["ARROWS", "SCENE_UPDATE", "Scene", "SceneGeometry", "SceneTopic", "desired_wrench",
+           "scene_doubles", "scene_geometry", "scene_topic"]
 
 Array = NDArray[np.float64]
 SCENE_UPDATE: Descriptor = SceneUpdate.DESCRIPTOR
@@ -62,55 +63,57 @@ class Scene:
         return _ARROW * len(ARROWS) + _POSE * len(self.shapes)
 
 
+def _arrow(origin: ca.SX, vector: ca.SX, scale: ca.SX) -> ca.SX:
+    """An arrow from ``origin`` (3) [m] along ``vector`` (3), of length |vector| × scale: pose
+    (xyz, quaternion xyzw turning x onto the vector), shaft and head lengths [m] (9)."""
+    norm = ca.sqrt(ca.dot(vector, vector))
+    d = ca.if_else(norm > 0, vector / norm, ca.DM([1.0, 0.0, 0.0]))
+    # the half-way quaternion (1 + x·d, x × d), normalised; d = −x: a half turn about z
+    q = ca.if_else(d[0] <= -1.0 + 1e-12, ca.DM([0.0, 0.0, 1.0, 0.0]),
+                   ca.vertcat(0.0, -d[2], d[1], 1.0 + d[0]))
+    q = q / ca.sqrt(ca.dot(q, q))
+    length = norm * scale
+    return ca.vertcat(origin, q, (1.0 - HEAD) * length, HEAD * length)
+
+
 class SceneGeometry:
-    """The shapes of ``environment.scene`` in ``world``: one CasADi function of (s, p)."""
+    """The numbers of ``/scene`` as one CasADi function of a sample (the wrench arrows and
+    the shapes of ``environment.scene`` in ``world``), evaluated a block of samples at a
+    time; the environment's parameters p and the arrows' scales are its inputs."""
 
     def __init__(self, env: EnvironmentModel) -> None:
         spec = env.spec.scene
         self.scene = Scene(tuple((x.shape, x.size, x.color) for x in spec))
         self._p = env.p_values
-        outputs = []
+        contact, F, F_desired = ca.SX.sym("contact", 3), ca.SX.sym("F", 6), ca.SX.sym("F_d", 3)
+        scale = ca.SX.sym("scale", 2)  # force [m/N], torque [m/(N·m)]
+        outputs = [_arrow(contact, F[:3], scale[0]), _arrow(contact, F[3:], scale[1]),
+                   _arrow(contact, F_desired, scale[0])]
         for x in spec:
             R = ca.SX.eye(3)
             for rot in x.rotation:
                 R = ca.mtimes(R, elementary_rotation(rot.axis, env.parse(rot.angle)))
-            pose = ca.vertcat(*[env.parse(e) for e in x.position], ca.vec(R))
-            if ca.depends_on(pose, env.sdot_symbol):
+            position = ca.vertcat(*[env.parse(e) for e in x.position])
+            if ca.depends_on(ca.vertcat(position, ca.vec(R)), env.sdot_symbol):
                 raise TaskFileError(x.location, "a scene shape's pose must not depend on rates")
-            outputs.append(pose)
-        self._fn = ca.Function("scene_poses", [ca.vertcat(env.s_symbol, env.p_symbol)],
-                               [ca.densify(ca.horzcat(*outputs)) if outputs else ca.SX(12, 0)])
+            outputs += [position, se3.quaternion_of(R)]
+        self._fn = ca.Function("scene_numbers", [ca.vertcat(env.s_symbol, env.p_symbol, contact,
+                                                            F, F_desired, scale)],
+                               [ca.densify(ca.vertcat(*outputs))])
         self._batches: dict[int, BufferedFunction] = {}
 
-    def poses(self, s: Array) -> tuple[Array, Array]:
-        """Positions (N, shapes, 3) [m] and rotations (N, shapes, 3, 3) at N samples of s."""
-        n, k = len(s), len(self.scene.shapes)
+    def doubles(self, scale: SceneScale, s: Array, contact: Array, F: Array,
+                F_desired: Array) -> Array:
+        """The numbers of N samples, (N, :attr:`Scene.width`) (:func:`scene_doubles`)."""
+        n = len(s)
         if n not in self._batches:
+            if len(self._batches) >= 8:  # a run uses one or two sizes: its block, its last
+                self._batches.pop(next(iter(self._batches)))
             self._batches[n] = BufferedFunction(self._fn.map(n))
-        x = np.vstack((np.asarray(s, dtype=float).T, np.repeat(self._p[:, None], n, axis=1)))
-        out = self._batches[n](x).reshape(n, k, 12)  # (12, k) column-major a sample
-        return out[..., :3], out[..., 3:].reshape(n, k, 3, 3, order="F")
-
-    def doubles(self, s: Array) -> Array:
-        """The shapes' poses, (N, 7·shapes): position xyz [m], quaternion xyzw, shape by shape."""
-        positions, rotations = self.poses(s)
-        n, k = positions.shape[:2]
-        quaternions = se3.quaternions(rotations.reshape(n * k, 3, 3)).reshape(n, k, 4)
-        return np.concatenate((positions, quaternions), axis=2).reshape(n, _POSE * k)
-
-
-def arrow_doubles(origin: Array, vector: Array, scale: float) -> Array:
-    """Arrows from ``origin`` (N, 3) [m] along ``vector`` (N, 3), of length |vector| × scale:
-    (N, 9) pose (xyz, quaternion xyzw turning x onto the vector), shaft and head lengths [m]."""
-    norm = np.linalg.norm(vector, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        d = np.where(norm[:, None] > 0, vector / norm[:, None], [1.0, 0.0, 0.0])
-    # the half-way quaternion (1 + x·d, x × d), normalised; d = −x: a half turn about z
-    q = np.stack((np.zeros(len(d)), -d[:, 2], d[:, 1], 1.0 + d[:, 0]), axis=1)
-    q[d[:, 0] <= -1.0 + 1e-12] = (0.0, 0.0, 1.0, 0.0)
-    q /= np.linalg.norm(q, axis=1)[:, None]
-    length = norm * scale
-    return np.column_stack((origin, q, (1.0 - HEAD) * length, HEAD * length))
+        x = np.hstack((np.asarray(s, dtype=float), np.repeat(self._p[None], n, axis=0),
+                       contact, F, F_desired[:, :3],
+                       np.repeat([[scale.force, scale.torque]], n, axis=0)))
+        return self._batches[n](x.reshape(-1)).reshape(n, self.scene.width)
 
 
 def desired_wrench(Y_A: Array, Y_R: Array, lambda_A: Array, lambda_R: Array) -> Array:
@@ -125,10 +128,7 @@ def scene_doubles(geometry: SceneGeometry, scale: SceneScale, s: Array, contact:
     """The numbers of ``/scene`` at N samples, (N, :attr:`Scene.width`): the force, torque
     and desired-force arrows at C's position ``contact`` (N, 3) [m] of the wrenches ``F``,
     ``F_desired`` (N, 6) [N, N·m] in world axes, then the shapes' poses at s (N, e)."""
-    return np.concatenate((arrow_doubles(contact, F[:, :3], scale.force),
-                           arrow_doubles(contact, F[:, 3:], scale.torque),
-                           arrow_doubles(contact, F_desired[:, :3], scale.force),
-                           geometry.doubles(s)), axis=1)
+    return geometry.doubles(scale, s, contact, F, F_desired)
 
 
 def _pose(parent: Layout, first: int, label: str) -> Layout:

@@ -28,7 +28,8 @@ matrices and axes within 1e-15 of 0 or ±1 (e.g. cos(π/2) from a URDF ``rpy``) 
 nothing beyond the rounding of Pinocchio's own arithmetic.
 
 :func:`placed_poses_function` gives the poses in W of the links for /tf, with the quaternions
-of Eigen's algorithm (:func:`quaternion_of`), the task's placement numbers as inputs too.
+of Eigen's algorithm (:func:`hybridtask.model.se3.quaternion_of`), the task's placement
+numbers as inputs too.
 
 :func:`compiled_functions` optionally turns CasADi functions into C, compiles them with gcc
 (in parallel) into shared libraries cached under ``~/.cache/hybridtask/`` and loads them with
@@ -55,6 +56,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
+from hybridtask.model.se3 import quaternion_of
 from hybridtask.outputs import signals_deferred
 
 __all__ = [
@@ -67,7 +69,6 @@ __all__ = [
     "placed_poses_function",
     "placed_robot_function",
     "placement_size",
-    "quaternion_of",
     "symbolic_robot_function",
     "symbolic_robot_terms",
 ]
@@ -708,33 +709,6 @@ def placed_object_terms(model: pin.Model, frame_id: int, q: ca.SX, qdot: ca.SX,
                                placement[0:3] + ca.mtimes(R, local.position),
                                ca.mtimes(R, local.rotation))
     return terms, ca.SX(potential)
-
-
-def quaternion_of(R: ca.SX) -> ca.SX:
-    """(x, y, z, w) (4×L) of the rotation matrices R = [R₁ … R_L] (3×3L) by Eigen's
-    algorithm, as ``pin.Quaternion(Rᵢ).coeffs()``: from the trace where it is > 0 (w > 0),
-    else from the largest diagonal entry i (that component > 0)."""
-    m = [[R[a, b::3] for b in range(3)] for a in range(3)]  # entry (a, b) of each, 1×L
-    trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
-    t = ca.sqrt(trace + 1.0)
-    half = 0.5 / t
-    from_trace = ca.vertcat((m[2][1] - m[1][2]) * half, (m[0][2] - m[2][0]) * half,
-                            (m[1][0] - m[0][1]) * half, 0.5 * t)
-    by_axis = []
-    for i in range(3):
-        j, k = (i + 1) % 3, (i + 2) % 3
-        ti = ca.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
-        hi = 0.5 / ti
-        xyz: list[ca.SX] = [ca.SX(0.0)] * 3
-        xyz[i] = 0.5 * ti
-        xyz[j] = (m[j][i] + m[i][j]) * hi
-        xyz[k] = (m[k][i] + m[i][k]) * hi
-        by_axis.append(ca.vertcat(*xyz, (m[k][j] - m[j][k]) * hi))
-    first = m[1][1] > m[0][0]
-    largest = ca.if_else(first, m[1][1], m[0][0])
-    diagonal = ca.if_else(ca.repmat(m[2][2] > largest, 4, 1), by_axis[2],
-                          ca.if_else(ca.repmat(first, 4, 1), by_axis[1], by_axis[0]))
-    return ca.if_else(ca.repmat(trace > 0.0, 4, 1), from_trace, diagonal)
 
 
 def placed_poses_function(model: pin.Model, frame_ids: Sequence[int], frame_id: int, *,

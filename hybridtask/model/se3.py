@@ -1,37 +1,61 @@
-"""Rotations of a block of samples in numpy: the quaternions of /tf for Γ(s)."""
+"""Rotations as quaternions: Eigen's algorithm written once, symbolically (CasADi), and
+evaluated on numpy blocks (the quaternions of /tf and /scene)."""
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["quaternions"]
+from hybridtask.model.buffered import BufferedFunction
+
+__all__ = ["quaternion_of", "quaternions"]
+
+
+def quaternion_of(R: ca.SX) -> ca.SX:
+    """(x, y, z, w) (4×L) of the rotation matrices R = [R₁ … R_L] (3×3L) by Eigen's
+    algorithm, as ``pin.Quaternion(Rᵢ).coeffs()``: from the trace where it is > 0 (w > 0),
+    else from the largest diagonal entry i (that component > 0)."""
+    m = [[R[a, b::3] for b in range(3)] for a in range(3)]  # entry (a, b) of each, 1×L
+    trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
+    t = ca.sqrt(trace + 1.0)
+    half = 0.5 / t
+    from_trace = ca.vertcat((m[2][1] - m[1][2]) * half, (m[0][2] - m[2][0]) * half,
+                            (m[1][0] - m[0][1]) * half, 0.5 * t)
+    by_axis = []
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        ti = ca.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
+        hi = 0.5 / ti
+        xyz: list[ca.SX] = [ca.SX(0.0)] * 3
+        xyz[i] = 0.5 * ti
+        xyz[j] = (m[j][i] + m[i][j]) * hi
+        xyz[k] = (m[k][i] + m[i][k]) * hi
+        by_axis.append(ca.vertcat(*xyz, (m[k][j] - m[j][k]) * hi))
+    first = m[1][1] > m[0][0]
+    largest = ca.if_else(first, m[1][1], m[0][0])
+    diagonal = ca.if_else(ca.repmat(m[2][2] > largest, 4, 1), by_axis[2],
+                          ca.if_else(ca.repmat(first, 4, 1), by_axis[1], by_axis[0]))
+    return ca.if_else(ca.repmat(trace > 0.0, 4, 1), from_trace, diagonal)
+
+
+_BLOCKS: dict[int, BufferedFunction] = {}  # quaternion_of mapped over N rotations, by N
+_BLOCK_SIZES = 8  # kept at once (a run uses one or two: its block and its last one)
 
 
 def quaternions(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(x, y, z, w) (N, 4) of rotation matrices R (N, 3, 3), bit for bit
-    ``pin.Quaternion(R).coeffs()`` (Eigen's algorithm, as
-    :func:`hybridtask.model.robot_terms.quaternion_of`): from the trace where it is > 0
-    (w > 0), else from the largest diagonal entry i (that component > 0). Every branch is
-    computed for every sample, then one is picked."""
+    """(x, y, z, w) (N, 4) of rotation matrices R (N, 3, 3): :func:`quaternion_of`, bit for
+    bit ``pin.Quaternion(R).coeffs()``, one evaluation for the N."""
     R = np.asarray(R, dtype=np.float64)
-    m = [[R[:, a, b] for b in range(3)] for a in range(3)]
-    trace = m[0][0] + (m[1][1] + m[2][2])  # Eigen's order of the sum
-    candidates = np.empty((4, len(R), 4))
-    with np.errstate(divide="ignore", invalid="ignore"):  # in the branches not taken
-        t = np.sqrt(trace + 1.0)
-        half = 0.5 / t
-        candidates[3] = np.stack(((m[2][1] - m[1][2]) * half, (m[0][2] - m[2][0]) * half,
-                                  (m[1][0] - m[0][1]) * half, 0.5 * t), axis=1)
-        for i in range(3):
-            j, k = (i + 1) % 3, (i + 2) % 3
-            t = np.sqrt(m[i][i] - m[j][j] - m[k][k] + 1.0)
-            half = 0.5 / t
-            candidates[i, :, i] = 0.5 * t
-            candidates[i, :, j] = (m[j][i] + m[i][j]) * half
-            candidates[i, :, k] = (m[k][i] + m[i][k]) * half
-            candidates[i, :, 3] = (m[k][j] - m[j][k]) * half
-    axis = np.where(m[1][1] > m[0][0], 1, 0)
-    axis = np.where(m[2][2] > np.where(axis == 1, m[1][1], m[0][0]), 2, axis)
-    branch = np.where(trace > 0.0, 3, axis)
-    return candidates[branch, np.arange(len(R))]
+    n = len(R)
+    if not n:
+        return np.zeros((0, 4))
+    fn = _BLOCKS.get(n)
+    if fn is None:
+        if len(_BLOCKS) >= _BLOCK_SIZES:
+            _BLOCKS.pop(next(iter(_BLOCKS)))
+        m = ca.SX.sym("R", 3, 3 * n)
+        fn = _BLOCKS[n] = BufferedFunction(ca.Function("quaternions", [ca.vec(m)],
+                                                       [quaternion_of(m)]))
+    # column-major 3×3N: matrix after matrix, each column-major
+    return fn(np.swapaxes(R, 1, 2).reshape(-1)).reshape(n, 4)

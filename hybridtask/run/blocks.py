@@ -166,10 +166,7 @@ class _Run:
         """How many leading rows of a chain's output stand: torques within the limits, every
         value finite."""
         u = out.control["u"]
-        ok = np.all((u >= self.lo) & (u <= self.hi), axis=1)
-        for part in (out.control, out.step):
-            for v in part.values():
-                ok &= np.isfinite(v.reshape(len(v), -1)).all(axis=1)
+        ok = np.all((u >= self.lo) & (u <= self.hi), axis=1) & out.finite
         return len(ok) if ok.all() else int(np.argmin(ok))
 
     def one(self, t: float, inputs: Array) -> tuple[ChainOutput, TorqueSolution]:
@@ -203,7 +200,8 @@ class _Run:
         end = np.concatenate((*step.state, bias_next))[None]
         return ChainOutput({k: v[None] for k, v in start.items()},
                            {k: np.asarray(v)[None] for k, v in control.items()},
-                           {k: v[None] for k, v in steps.items()}, end), solution
+                           {k: v[None] for k, v in steps.items()}, end,
+                           np.ones(1, dtype=bool)), solution
 
 
 def _law_inputs(ref: ReferenceBlock, motion_mask: NDArray[np.bool_]) -> tuple[Array, Array]:

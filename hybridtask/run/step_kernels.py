@@ -316,12 +316,13 @@ class ChainOutput(NamedTuple):
     # (Γ(s)), Y_R
     step: dict[str, Array]  # the step's: qddot, sddot, lambda (λ_A; λ_R), F, work, mean, drift
     ends: Array  # after each sample's step: the state and the next ZOH bias (q, q̇, s, ṡ, b)
+    finite: NDArray[np.bool_]  # (N,) every value of ``control`` and ``step`` is finite
 
     def head(self, rows: int) -> ChainOutput:
         """The first ``rows`` samples."""
         start, control, step = ({k: v[:rows] for k, v in part.items()} for part in
                                  (self.start, self.control, self.step))
-        return ChainOutput(start, control, step, self.ends[:rows])
+        return ChainOutput(start, control, step, self.ends[:rows], self.finite[:rows])
 
 
 _CONTROL_EXTRA = ("J", "position", "rotation", "T", "env_position", "env_rotation", "Y_R")
@@ -393,7 +394,8 @@ class Chain:
             [n, n, e])[:3], axis=1), strict=True))
         c_size = self._control_layout[-1][1][0] + self._control_layout[-1][1][1]
         return ChainOutput(start, _unpack(Y[:, :c_size], self._control_layout),
-                           _unpack(Y[:, c_size:], self._step_layout), X)
+                           _unpack(Y[:, c_size:], self._step_layout), X,
+                           np.asarray(np.isfinite(Y).all(axis=1)))
 
 
 def _layout(names: tuple[str, ...], shapes: Sequence[tuple[int, ...]]
