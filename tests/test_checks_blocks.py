@@ -149,3 +149,38 @@ def test_lapack_failures_give_nan_not_an_error(monkeypatch: pytest.MonkeyPatch) 
     np.testing.assert_allclose(checks.sigma_min_each(A), expected, rtol=1e-12)
     monkeypatch.setattr(checks.np.linalg, "svd", fails)
     assert np.isnan(checks.sigma_min_each(A)).all()
+
+
+def test_tracker_columns_record_what_sample_by_sample_updates_record() -> None:
+    """CheckTracker.update_columns over blocks (NaN, ±inf and ties included) keeps the worst
+    values, their times and details, the first failures and the verdicts that
+    CheckTracker.update called at every sample keeps."""
+    from hybridtask.run.checks import CATALOGUE, CheckTracker
+
+    names = [n for n, c in CATALOGUE.items() if c.bound == "max"][:4] + [
+        n for n, c in CATALOGUE.items() if c.bound == "min"][:3]
+    rng = np.random.default_rng(11)
+
+    def recorded(tracker: CheckTracker) -> list[tuple[object, ...]]:
+        return sorted(((r.name, str(r.value), r.time, r.detail, r.passed, r.first_failure)
+                       for r in tracker.results()), key=str)
+
+    for _ in range(200):
+        tolerances = {n: float(rng.normal()) for n in names}
+        by_block, by_sample = CheckTracker(tolerances), CheckTracker(tolerances)
+        t0 = 0.0
+        for k in range(5):
+            rows = int(rng.integers(1, 20))
+            v = rng.normal(size=(rows, len(names)))
+            for special in (np.nan, np.inf, -np.inf):
+                v[rng.random(v.shape) < 0.05] = special
+            if rng.random() < 0.3:
+                v[:, 0] = v[0, 0]  # ties: the first is kept
+            t = t0 + 0.01 * np.arange(rows)
+            t0 = float(t[-1]) + 0.01
+            details = [lambda i, j=j, k=k: f"{j}/{k}/{i}" for j in range(len(names))]
+            by_block.update_columns(names, v, t, details)
+            for j, name in enumerate(names):
+                for i in range(rows):
+                    by_sample.update(name, float(v[i, j]), float(t[i]), details[j](i))
+        assert recorded(by_block) == recorded(by_sample)

@@ -10,7 +10,6 @@ not grow with the task's duration.
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import time
@@ -49,7 +48,7 @@ from hybridtask.run.reference import (
     retimed,
     task_profiles,
 )
-from hybridtask.run.sample_checks import SAMPLE_CHECKS, check_context
+from hybridtask.run.sample_checks import SAMPLE_CHECKS, check_context, track_block
 from hybridtask.run.state import State
 from hybridtask.taskfile import load_task
 from hybridtask.taskfile.spec import Task
@@ -159,14 +158,7 @@ class _CompileRun:
         peaks = u[rows, np.arange(u.shape[1])]
         over = peaks > self.peak
         self.peak[over], self.peak_t[over] = peaks[over], block.t[rows[over]]
-        context = self.context
-        for check in SAMPLE_CHECKS:
-            for name in check.names(context):
-                values = block.checks[name]
-                if name in self.lam_scale:
-                    values = values / self.lam_scale[name]
-                self.tracker.update_many(name, values, block.t, functools.partial(
-                    check.detail, block, context))
+        track_block(self.tracker, SAMPLE_CHECKS, block, self.context, self.lam_scale)
         self.energy.add_many(block.works())
         if self.writer is not None:
             _write(self.writer, system, block)

@@ -14,7 +14,6 @@ after every step (drift control; the drift is a check). Controllers:
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import time
 from collections.abc import Callable, Iterator, Mapping
@@ -56,7 +55,12 @@ from hybridtask.run.reference import (
     retimed,
     task_profiles,
 )
-from hybridtask.run.sample_checks import SIMULATION_CHECKS, CheckContext, check_context
+from hybridtask.run.sample_checks import (
+    SIMULATION_CHECKS,
+    CheckContext,
+    check_context,
+    track_block,
+)
 from hybridtask.run.simulation import (
     HybridController,
     Plant,
@@ -461,10 +465,7 @@ class _Series:
         for key, value in (("s_des", ref.s), ("lam_des", lam_des), ("energy", work),
                            ("energy_residual", residual)):
             self.rows[key].append(value)
-        for check in SIMULATION_CHECKS:
-            for name in check.names(self.context):
-                self.tracker.update_many(name, block.checks[name], block.t,
-                                         functools.partial(check.detail, block, self.context))
+        track_block(self.tracker, SIMULATION_CHECKS, block, self.context)
         i = len(block) - 1
         self.last = State(x["q"][i], x["qdot"][i], x["s"][i], x["sdot"][i])
 

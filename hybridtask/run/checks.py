@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -216,19 +216,37 @@ class CheckTracker:
                     detail: Callable[[int], str] | None = None) -> None:
         """:meth:`update` for a block of values in time order, in one pass: only the block's
         worst value and its first failure are recorded; ``detail(i)`` describes sample i."""
+        self.update_columns((name,), np.asarray(values, dtype=float)[:, None], times,
+                            None if detail is None else (detail,))
+
+    def update_columns(self, names: Sequence[str], values: ArrayLike, times: ArrayLike,
+                       details: Sequence[Callable[[int], str]] | None = None) -> None:
+        """:meth:`update_many` of several checks at once: ``values`` (N, len(names)), one
+        column a check, ``details[j](i)`` describes sample i of check j. A check is looked at
+        sample by sample only where the block holds its new worst value or first failure."""
         v = np.asarray(values, dtype=float)
         if not v.size:
             return
-        nan = np.isnan(v)
-        high = self._bound(name) == "max"
-        worst = int(np.argmax(nan)) if nan.any() else int(np.argmax(v) if high else np.argmin(v))
-        tol = self.tolerances[name]
-        fails = nan | (v > tol if high else v < tol)
-        picked = {worst} | ({int(np.argmax(fails))} if fails.any() else set())
+        high = np.array([self._bound(name) == "max" for name in names])
+        tol = np.array([self.tolerances[name] for name in names])
+        worst = np.argmax(np.where(high, v, -v), axis=0).tolist()  # the first NaN, if any
+        fails = np.isnan(v) | np.where(high, v > tol, v < tol)
+        failing = fails.any(axis=0).tolist()
+        first = np.argmax(fails, axis=0).tolist()
+        extremes = v[worst, np.arange(len(names))].tolist()
         t = np.asarray(times, dtype=float)
-        for i in sorted(picked):
-            self.update(name, float(v[i]), float(t[i]),
-                        "" if detail is None else functools.partial(detail, i))
+        for j, name in enumerate(names):
+            old = self._worst.get(name)
+            if old is not None and (name in self._first_failure or not failing[j]):
+                x, kept = extremes[j], old[0]
+                if math.isnan(kept) or not (math.isnan(x) or (x > kept if high[j] else
+                                                              x < kept)):
+                    continue  # nothing of this block would be recorded
+            picked = {worst[j]} | ({first[j]} if failing[j] else set())
+            detail = None if details is None else details[j]
+            for i in sorted(picked):
+                self.update(name, float(v[i, j]), float(t[i]),
+                            "" if detail is None else functools.partial(detail, i))
 
     def results(self) -> list[CheckResult]:
         """Every recorded check with pass/fail, in the order first recorded."""

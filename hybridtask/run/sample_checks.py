@@ -11,15 +11,22 @@ check is one class here and one line in :data:`SAMPLE_CHECKS` or :data:`SIMULATI
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 from hybridtask.model.constraints import ContactConstraints
 from hybridtask.model.robot import RobotModel
-from hybridtask.run.checks import CATALOGUE, CheckDefinition, conditioning_each, coupling_residuals
+from hybridtask.run.checks import (
+    CATALOGUE,
+    CheckDefinition,
+    CheckTracker,
+    conditioning_each,
+    coupling_residuals,
+)
 from hybridtask.taskfile.units import COORDINATE_UNITS, FORCE_UNITS, coordinate_units, force_units
 
 if TYPE_CHECKING:
@@ -30,9 +37,10 @@ if TYPE_CHECKING:
 
 __all__ = ["SAMPLE_CHECKS", "SIMULATION_CHECKS", "CheckContext", "SampleCheck",
            "SimulationCheck", "Tracking", "check_context", "sample_check_names",
-           "torque_limit_ratios", "tracking"]
+           "torque_limit_ratios", "track_block", "tracking"]
 
 Array = NDArray[np.float64]
+_B = TypeVar("_B", bound="CompiledBlock | PlantBlock", contravariant=True)
 
 
 @dataclass(frozen=True)
@@ -302,6 +310,32 @@ SAMPLE_CHECKS: tuple[SampleCheck, ...] = (
     TorqueLimitRatio(), VelocityLimitRatio(), JointLimitMargin(), TrackingErrors(),
     Conditioning(), ModeMismatch(), ContactConstraintMargins(),
 )
+
+
+class _BlockCheck(Protocol[_B]):
+    def names(self, context: CheckContext) -> tuple[str, ...]: ...
+
+    def detail(self, block: _B, context: CheckContext, i: int) -> str: ...
+
+
+def track_block(tracker: CheckTracker, checks: Sequence[_BlockCheck[_B]], block: _B,
+                context: CheckContext, scales: Mapping[str, float] | None = None) -> None:
+    """The values of ``checks`` over a block into ``tracker``, all at once
+    (:meth:`CheckTracker.update_columns`); a value of a name in ``scales`` is divided by its
+    scale (compile's λ tracking, relative to the profile's scale)."""
+    names: list[str] = []
+    columns: list[Array] = []
+    details: list[Callable[[int], str]] = []
+    for check in checks:
+        for name in check.names(context):
+            values = block.checks[name]
+            if scales and name in scales:
+                values = values / scales[name]
+            names.append(name)
+            columns.append(values)
+            details.append(functools.partial(check.detail, block, context))
+    if names:
+        tracker.update_columns(names, np.column_stack(columns), block.t, details)
 
 
 def sample_check_names(context: CheckContext) -> tuple[str, ...]:
