@@ -96,11 +96,14 @@ def test_sigma_min_equals_svd_at_every_conditioning(n: int) -> None:
     sigma[:, -1] = 0.4 * np.logspace(0, -12, N)
     A = _with_singular_values(rng, sigma, 6, n)
     A[0] = 0.0
-    got = sigma_min_each(A)
-    expected = _svd_smallest(A)
-    assert got[0] == 0.0
-    np.testing.assert_allclose(got[1:], expected[1:], rtol=1e-9, atol=0)
-    np.testing.assert_allclose(got, sigma[:, -1] * (np.arange(N) > 0), rtol=1e-3, atol=0)
+    # a stack whose first matrix is singular is decomposed by SVD at once; reversed, its
+    # first matrix is well conditioned: Gram matrices, the ill-conditioned ones by SVD
+    for order in (slice(None), slice(None, None, -1)):
+        got = sigma_min_each(A[order])[order]
+        expected = _svd_smallest(A)
+        assert got[0] == 0.0
+        np.testing.assert_allclose(got[1:], expected[1:], rtol=1e-9, atol=0)
+        np.testing.assert_allclose(got, sigma[:, -1] * (np.arange(N) > 0), rtol=1e-3, atol=0)
     assert np.all(np.isinf(sigma_min_each(np.zeros((4, 6, 0)))))
 
 

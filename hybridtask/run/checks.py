@@ -311,10 +311,15 @@ def _extreme_singular_values(A: NDArray[np.float64]
     """(σ_min, σ_max) of each matrix of a stack (N, r, c), r, c ≥ 1: the square roots of the
     extreme eigenvalues of the Gram matrix of the smaller side (AᵀA or AAᵀ); where
     σ_min < 1e-3 σ_max, by SVD. Relative error: ≲ ε (σ_max/σ_min)² ≤ ~2e-10 from the Gram
-    matrix, ~ε σ_max/σ_min from the SVD (ε = 2.2e-16)."""
+    matrix, ~ε σ_max/σ_min from the SVD (ε = 2.2e-16). A stack whose first matrix is that
+    ill-conditioned is decomposed by SVD at once (consecutive samples are alike: the
+    eigenvalues would be thrown away)."""
     At = np.swapaxes(A, 1, 2)
     gram = At @ A if A.shape[2] <= A.shape[1] else A @ At
     try:
+        first = np.linalg.eigvalsh(gram[:1]) if len(A) > 1 else None
+        if first is not None and not first[0, 0] >= _GRAM_RATIO**2 * first[0, -1]:
+            return _svd_extremes(A)
         eigenvalues = np.linalg.eigvalsh(gram)
     except np.linalg.LinAlgError:  # LAPACK did not converge (entries ~1e300): all by SVD
         eigenvalues = np.full((len(A), 1), np.nan)
