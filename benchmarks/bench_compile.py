@@ -271,6 +271,8 @@ def bench_tasks(files: Sequence[Path], repeats: int, rounds: int) -> list[dict[s
                     "ratio_no_output": statistics.median(ratios["no_output"]),
                     "ratio_mcap": statistics.median(ratios["mcap"]),
                     "ratio_mcap_range": [min(ratios["mcap"]), max(ratios["mcap"])],
+                    # µs per sample over the crank's, within a round (no output, MCAP): the
+                    # medians of the rounds; NaN without the crank
                     "to_crank": to_crank})
     return out
 
@@ -286,13 +288,6 @@ def _table(head: Sequence[str], sub: Sequence[str], rows: list[Sequence[str]]) -
 
 
 CRANK = "crank_free_knob"
-
-
-def _to_crank(r: dict[str, Any]) -> tuple[float, float]:
-    """The task's steady µs per sample over the crank's in the same round, median of the
-    rounds (no output, MCAP); NaN without the crank."""
-    no, mcap = r["to_crank"]
-    return no, mcap
 
 
 def targets(results: list[dict[str, Any]], hour: dict[str, Any] | None) -> list[str]:
@@ -311,8 +306,8 @@ def targets(results: list[dict[str, Any]], hour: dict[str, Any] | None) -> list[
             (f"{CRANK} with the log ≤ 1.0 × the Python-call floor",
              f"{crank['ratio_mcap']:.2f} (rounds {crank['ratio_mcap_range'][0]:.2f}–"
              f"{crank['ratio_mcap_range'][1]:.2f})", crank["ratio_mcap"] <= 1.0)]
-        worst = max(results, key=lambda r: max(_to_crank(r)))
-        ratio = max(_to_crank(worst))
+        worst = max(results, key=lambda r: max(r["to_crank"]))
+        ratio = max(worst["to_crank"])
         rows.append(("every built-in task ≤ 1.5 × the crank's µs/sample",
                      f"{ratio:.2f} ({worst['task']})", ratio <= 1.5))
     if hour is not None and "error" not in hour:
@@ -345,7 +340,7 @@ def render(results: list[dict[str, Any]], meta: dict[str, Any]) -> str:
                      f"{fl['floor_us']:.1f}", f"{fl['robot_terms_us']:.1f}",
                      f"{fl['environment_terms_us']:.1f}", f"{fl['solve_6x6_us']:.1f}",
                      f"{r['ratio_no_output']:.1f}", f"{r['ratio_mcap']:.1f}",
-                     *(f"{x:.2f}" for x in _to_crank(r))))
+                     *(f"{x:.2f}" for x in r["to_crank"])))
     lines += _table(
         ("task", "samples", "rate", "samples/s", "samples/s", "µs/sample", "µs/sample",
          "floor", "robot", "env", "solve", "ratio", "ratio", "× crank", "× crank"),

@@ -80,8 +80,9 @@ def main() -> None:
         # a worker's per-point overhead, in this process with warm kernels, in pairs
         many = _sweep_file(folder, 3 * args.overhead)
         spec = load_sweep(many)
-        expand = _timed(lambda: sweep_points(spec))
+        start = time.perf_counter()
         points = sweep_points(spec)
+        expand = time.perf_counter() - start
         jobs, tasks = [], []
         for p in points:
             point_file = folder / f"{p.hash}.yaml"

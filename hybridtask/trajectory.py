@@ -21,8 +21,8 @@ from numpy.typing import NDArray
 if TYPE_CHECKING:
     from hybridtask.model.system import ContactSystem
 
-__all__ = ["ARRAYS", "RunBlock", "Trajectory", "TrajectoryRows", "json_ready", "read_trajectory",
-           "units"]
+__all__ = ["ARRAYS", "RunBlock", "Trajectory", "TrajectoryRows", "effort_unit", "json_ready",
+           "read_trajectory", "units"]
 
 Array = NDArray[np.float64]
 
@@ -97,7 +97,7 @@ class Trajectory:
                                                  strict=True)):
                 cols[f"{prefix}.{name} [{unit}{suffix}]"] = values[:, j]
         for j, (name, unit) in enumerate(zip(self.joint_names, self.joint_units, strict=True)):
-            cols[f"u.{name} [{'N·m' if unit == 'rad' else 'N' if unit else ''}]"] = self.u[:, j]
+            cols[f"u.{name} [{effort_unit(unit)}]"] = self.u[:, j]
         s_units = self.coordinate_units or ("",) * len(self.coordinate_names)
         for prefix, values, suffix in (("s", self.s, ""), ("sdot", self.sdot, "/s"),
                                        ("sddot", self.sddot, "/s²")):
@@ -115,6 +115,12 @@ class Trajectory:
         for name, values in self.checks.items():
             cols[f"check.{name}"] = values
         return cols
+
+
+def effort_unit(joint_unit: str) -> str:
+    """The unit of a joint's effort: "N·m" of a revolute joint ("rad"), "N" of a prismatic
+    one ("m"), "" where the joint's unit is not known."""
+    return {"rad": "N·m", "m": "N"}.get(joint_unit, "")
 
 
 def units(system: ContactSystem) -> dict[str, tuple[str, ...]]:
@@ -187,8 +193,8 @@ class TrajectoryRows:
 
 def json_ready(value: Any) -> Any:
     """``value`` for :func:`json.dumps` with ``allow_nan=False``: arrays as nested lists,
-    mappings and sequences item by item, a non-finite number as its string ("nan", "inf",
-    "-inf"), numpy scalars as Python numbers."""
+    mappings (their keys as strings) and sequences item by item, a non-finite number as its
+    string ("nan", "inf", "-inf"), numpy scalars as Python numbers."""
     if isinstance(value, np.ndarray):
         if value.dtype.kind == "f" and not np.isfinite(value).all():
             shown = value.astype(object)
@@ -197,7 +203,7 @@ def json_ready(value: Any) -> Any:
             return shown.tolist()
         return value.tolist()
     if isinstance(value, Mapping):
-        return {k: json_ready(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [json_ready(v) for v in value]
     if isinstance(value, np.generic):

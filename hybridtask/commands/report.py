@@ -42,6 +42,7 @@ from hybridtask.outputs import (
     remove_output,
 )
 from hybridtask.run.checks import BOUND_SYMBOLS, CATALOGUE
+from hybridtask.trajectory import effort_unit
 
 __all__ = [
     "PLOTS",
@@ -221,17 +222,13 @@ def _lambda_errors(r: SimulationResult) -> ReportFigure | None:
     return _errors(r, of_s=False)
 
 
-def _effort_unit(joint_unit: str) -> str:
-    return "N" if joint_unit == "m" else "N·m"
-
-
 def _torques(r: SimulationResult) -> ReportFigure | None:
     traj = r.trajectory
     if not len(r.t) or not traj.joint_names:
         return None
     fig, axes = _figure(len(traj.joint_names))
     for j, (ax, name) in enumerate(zip(axes, traj.joint_names, strict=True)):
-        unit = _effort_unit(traj.joint_units[j])
+        unit = effort_unit(traj.joint_units[j])
         lim, u = float(r.effort_limit[j]), r.u[:, j]
         ax.plot(r.t, u, lw=1.2)
         ax.set_ylabel(f"{name.replace('_joint', '')} [{unit}]", fontsize=8)
@@ -367,7 +364,7 @@ def _html(r: SimulationResult, summary: dict[str, object], pngs: dict[str, tuple
     track = "".join(f"<tr><td>{esc(k)}</td><td>{esc(units[k])}</td><td>{v['max']:.4g}</td>"
                     f"<td>{v['rms']:.4g}</td></tr>" for k, v in r.tracking().items())
     torques = "".join(
-        f"<tr><td>{esc(t['joint'])}</td><td>{_effort_unit(unit)}</td><td>{t['peak']:.4g}</td>"
+        f"<tr><td>{esc(t['joint'])}</td><td>{effort_unit(unit)}</td><td>{t['peak']:.4g}</td>"
         f"<td>{t['limit']:g}</td><td>{100 * t['ratio']:.1f}</td></tr>"
         for t, unit in zip(summary["torques"], r.trajectory.joint_units,  # type: ignore[call-overload]
                            strict=True))

@@ -28,7 +28,7 @@ from hybridtask.log.schemas import OwnSchemas
 from hybridtask.log.topics import Block, Names, Topic
 from hybridtask.log.wire import Layout
 from hybridtask.model import se3
-from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.buffered import MappedFunction
 from hybridtask.model.environment import EnvironmentModel, elementary_rotation
 from hybridtask.taskfile.spec import SceneScale
 
@@ -97,23 +97,18 @@ class SceneGeometry:
             if ca.depends_on(ca.vertcat(position, ca.vec(R)), env.sdot_symbol):
                 raise TaskFileError(x.location, "a scene shape's pose must not depend on rates")
             outputs += [position, se3.quaternion_of(R)]
-        self._fn = ca.Function("scene_numbers", [ca.vertcat(env.s_symbol, env.p_symbol, contact,
-                                                            F, F_desired, scale)],
-                               [ca.densify(ca.vertcat(*outputs))])
-        self._batches: dict[int, BufferedFunction] = {}
+        self._fn = MappedFunction(ca.Function(
+            "scene_numbers", [ca.vertcat(env.s_symbol, env.p_symbol, contact, F, F_desired,
+                                         scale)], [ca.densify(ca.vertcat(*outputs))]))
 
     def doubles(self, scale: SceneScale, s: Array, contact: Array, F: Array,
                 F_desired: Array) -> Array:
         """The numbers of N samples, (N, :attr:`Scene.width`) (:func:`scene_doubles`)."""
         n = len(s)
-        if n not in self._batches:
-            if len(self._batches) >= 8:  # a run uses one or two sizes: its block, its last
-                self._batches.pop(next(iter(self._batches)))
-            self._batches[n] = BufferedFunction(self._fn.map(n))
         x = np.hstack((np.asarray(s, dtype=float), np.repeat(self._p[None], n, axis=0),
                        contact, F, F_desired[:, :3],
                        np.repeat([[scale.force, scale.torque]], n, axis=0)))
-        return self._batches[n](x.reshape(-1)).reshape(n, self.scene.width)
+        return self._fn(x.T)
 
 
 def desired_wrench(Y_A: Array, Y_R: Array, lambda_A: Array, lambda_R: Array) -> Array:

@@ -42,6 +42,7 @@ from hybridtask.log.schemas import (
 from hybridtask.log.topics import TOPICS, Block, Names, Topic
 from hybridtask.log.wire import Packer, timestamps
 from hybridtask.outputs import file_mode, fsync_dir, signals_deferred, temporary_beside
+from hybridtask.trajectory import json_ready
 
 __all__ = ["SUMMARY_METADATA", "McapLogWriter", "default_library"]
 
@@ -163,21 +164,6 @@ def _frame_pairs(names: Sequence[str] | None,
     return tuple(zip(children, parents, strict=True))
 
 
-def _json_ready(obj: Any) -> Any:
-    """Summary values as JSON: numpy types converted, non-finite floats as strings."""
-    if isinstance(obj, Mapping):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, np.ndarray):
-        return _json_ready(obj.tolist())
-    if isinstance(obj, list | tuple):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _json_ready(obj.item())
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj
-
-
 def _pass_fail(value: Any) -> str | None:
     if isinstance(value, bool | np.bool_):
         return "pass" if value else "fail"
@@ -189,7 +175,7 @@ def _pass_fail(value: Any) -> str | None:
 def summary_metadata(summary: Mapping[str, Any]) -> dict[str, str]:
     """The ``hybridtask.summary`` metadata: all of it as JSON under ``summary``, plus flat
     ``passed`` and ``check.<name>`` = ``pass``/``fail`` keys when the summary has them."""
-    ready = _json_ready(summary)
+    ready = json_ready(summary)
     out = {"summary": json.dumps(ready, allow_nan=False, separators=(",", ":"))}
     if isinstance(ready.get("passed"), bool):
         out["passed"] = "true" if ready["passed"] else "false"

@@ -1,4 +1,4 @@
-"""A CasADi function evaluated in place on numpy buffers.
+"""A CasADi function evaluated in place on numpy buffers, at one sample or at N at once.
 
 CasADi's own numpy conversion costs ~20 µs a call; its buffer interface ~1 µs. Every
 compiled function of hybridtask (environment terms, kernels, the fused sample kernels) is
@@ -11,7 +11,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["BufferedFunction"]
+__all__ = ["BufferedFunction", "MappedFunction"]
 
 
 class BufferedFunction:
@@ -31,3 +31,27 @@ class BufferedFunction:
         np.concatenate([np.ravel(x, order="F") for x in inputs], out=self.arg)
         self._eval()
         return self.res.copy()
+
+
+class MappedFunction:
+    """A CasADi function of one dense input and one dense output, evaluated at N samples in
+    one call (``fn.map(N)``, buffered, built at the first call of each N). The last
+    :attr:`SIZES` sizes are kept: a run uses one or two, its block and its last one."""
+
+    SIZES = 8
+
+    def __init__(self, fn: ca.Function) -> None:
+        self.fn = fn
+        self._maps: dict[int, BufferedFunction] = {}
+
+    def __call__(self, columns: ArrayLike) -> NDArray[np.float64]:
+        """The outputs (N, outputs) of the inputs ``columns`` (inputs, N), a sample a column
+        (a fresh array)."""
+        x = np.asarray(columns, dtype=np.float64)
+        n = x.shape[1]
+        mapped = self._maps.get(n)
+        if mapped is None:
+            if len(self._maps) >= self.SIZES:
+                del self._maps[next(iter(self._maps))]
+            mapped = self._maps[n] = BufferedFunction(self.fn.map(n))
+        return mapped(x).reshape(n, -1)

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.buffered import BufferedFunction, MappedFunction
 from hybridtask.model.environment import EnvironmentModel
 from hybridtask.taskfile.spec import ConstraintSpec
 
@@ -32,9 +32,8 @@ class ContactConstraints:
         fn = ca.Function("contact_constraints",
                          [ca.vertcat(env.s_symbol, env.sdot_symbol, lam_A, lam_R, env.p_symbol)],
                          [ca.densify(ca.vertcat(*margins)) if margins else ca.SX(0, 1)])
-        self._fn = fn
         self._eval = BufferedFunction(fn)
-        self._maps: dict[int, BufferedFunction] = {}  # margins_each's, by block length
+        self._each = MappedFunction(fn)
         self._p = env.p_values
 
     def margins(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
@@ -47,17 +46,11 @@ class ContactConstraints:
     def margins_each(self, s: ArrayLike, sdot: ArrayLike, lambda_A: ArrayLike,
                      lambda_R: ArrayLike) -> NDArray[np.float64]:
         """:meth:`margins` at N samples (rows of each argument): (N, constraints), one call
-        of the function mapped over N (built once per N)."""
+        of the function mapped over N."""
         s = np.atleast_2d(s)
         N = len(s)
         if not self.names:
             return np.zeros((N, 0))
-        mapped = self._maps.get(N)
-        if mapped is None:
-            x = ca.MX.sym("x", self._fn.nnz_in(0) - self._p.size, N)
-            mapped = BufferedFunction(ca.Function("contact_constraints_block", [x], [ca.vec(
-                self._fn.map(N)(ca.vertcat(x, ca.repmat(ca.DM(self._p), 1, N))))]))
-            self._maps[N] = mapped
         rows = np.hstack((s, np.atleast_2d(sdot), np.atleast_2d(lambda_A),
                           np.atleast_2d(lambda_R)))
-        return mapped(rows.T).reshape(N, len(self.names))
+        return self._each(np.vstack((rows.T, np.repeat(self._p[:, None], N, axis=1))))

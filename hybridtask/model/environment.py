@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hybridtask.errors import NonFiniteError, TaskFileError
-from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.buffered import BufferedFunction, MappedFunction
 from hybridtask.model.urdf_environment import ObjectModel, ObjectTerms
 from hybridtask.taskfile.expressions import evaluate_constant, parse_expression
 from hybridtask.taskfile.spec import EnvironmentSpec, Expr
@@ -212,9 +212,9 @@ class EnvironmentModel:
             [ca.densify(ca.vertcat(self._K_E, self._P_E, self._dissipated_power))],
         )
         self._terms_eval = BufferedFunction(self._terms_fn)
-        self._terms_batches: dict[int, BufferedFunction] = {}
+        self._terms_batch = MappedFunction(self._terms_fn)
         self._energy_eval = BufferedFunction(self._energy_fn)
-        self._energy_batches: dict[int, BufferedFunction] = {}
+        self._energy_batch = MappedFunction(self._energy_fn)
 
     # -- construction -------------------------------------------------------------------------
 
@@ -287,7 +287,7 @@ class EnvironmentModel:
         self._counts_fn = ca.Function("environment_finite_parts", [x],
                                       [ca.vertcat(*counts) if counts else ca.SX(0, 1)])
         self._total_fn = ca.Function("environment_finite", [x], [ca.sum1(ca.vertcat(0, *counts))])
-        self._total_evals: dict[int, BufferedFunction] = {}
+        self._total_batch = MappedFunction(self._total_fn)
 
     def _build_kinematics(self) -> None:
         pose = self.spec.pose
@@ -467,11 +467,9 @@ class EnvironmentModel:
         leading axis of N (one evaluation of the compiled function over the N states)."""
         S = np.atleast_2d(np.asarray(s, dtype=float))
         n = len(S)
-        if n not in self._terms_batches:
-            self._terms_batches[n] = BufferedFunction(self._terms_fn.map(n))
         x = np.vstack((S.T, np.atleast_2d(np.asarray(sdot, dtype=float)).T,
                        np.repeat(self.p_values[:, None], n, axis=1)))
-        flat = self._terms_batches[n](x).reshape((n, -1))  # one state a row
+        flat = self._terms_batch(x)  # one state a row
         bad = np.flatnonzero(~np.isfinite(flat).all(axis=1))
         if bad.size:
             i = int(bad[0])
@@ -497,10 +495,8 @@ class EnvironmentModel:
         for start in range(0, len(states), MAX_CHECK_SAMPLES):
             chunk = states[start:start + MAX_CHECK_SAMPLES]
             n = len(chunk)
-            if n not in self._total_evals:
-                self._total_evals[n] = BufferedFunction(self._total_fn.map(n))
             p = np.repeat(self.p_values[:, None], n, axis=1)
-            bad = np.flatnonzero(self._total_evals[n](np.vstack((chunk.T, p))) != total)
+            bad = np.flatnonzero(self._total_batch(np.vstack((chunk.T, p)))[:, 0] != total)
             if bad.size:
                 return self._describe(start + int(bad[0]), chunk[bad[0]])
         return None
@@ -579,10 +575,8 @@ class EnvironmentModel:
         S, Sd = np.atleast_2d(np.asarray(s, dtype=float)), np.atleast_2d(np.asarray(sdot,
                                                                                     dtype=float))
         n = len(S)
-        if n not in self._energy_batches:
-            self._energy_batches[n] = BufferedFunction(self._energy_fn.map(n))
         x = np.vstack((S.T, Sd.T, np.repeat(self.p_values[:, None], n, axis=1)))
-        values = self._energy_batches[n](x).reshape((n, 3))  # one state a row
+        values = self._energy_batch(x)  # one state a row
         for i in np.flatnonzero(~np.isfinite(values).all(axis=1)):
             self.energy(S[i], Sd[i])  # raises where the state is finite
         return values

@@ -7,7 +7,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from hybridtask.model.buffered import BufferedFunction
+from hybridtask.model.buffered import MappedFunction
 
 __all__ = ["quaternion_of", "quaternions"]
 
@@ -39,23 +39,15 @@ def quaternion_of(R: ca.SX) -> ca.SX:
     return ca.if_else(ca.repmat(trace > 0.0, 4, 1), from_trace, diagonal)
 
 
-_BLOCKS: dict[int, BufferedFunction] = {}  # quaternion_of mapped over N rotations, by N
-_BLOCK_SIZES = 8  # kept at once (a run uses one or two: its block and its last one)
+_R = ca.SX.sym("R", 3, 3)
+_QUATERNIONS = MappedFunction(ca.Function("quaternion", [ca.vec(_R)], [quaternion_of(_R)]))
 
 
 def quaternions(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """(x, y, z, w) (N, 4) of rotation matrices R (N, 3, 3): :func:`quaternion_of`, bit for
     bit ``pin.Quaternion(R).coeffs()``, one evaluation for the N."""
     R = np.asarray(R, dtype=np.float64)
-    n = len(R)
-    if not n:
+    if not len(R):
         return np.zeros((0, 4))
-    fn = _BLOCKS.get(n)
-    if fn is None:
-        if len(_BLOCKS) >= _BLOCK_SIZES:
-            _BLOCKS.pop(next(iter(_BLOCKS)))
-        m = ca.SX.sym("R", 3, 3 * n)
-        fn = _BLOCKS[n] = BufferedFunction(ca.Function("quaternions", [ca.vec(m)],
-                                                       [quaternion_of(m)]))
-    # column-major 3×3N: matrix after matrix, each column-major
-    return fn(np.swapaxes(R, 1, 2).reshape(-1)).reshape(n, 4)
+    # a matrix a column, column-major
+    return _QUATERNIONS(np.swapaxes(R, 1, 2).reshape(len(R), 9).T)

@@ -317,18 +317,22 @@ def _singular_values(lhs: Array) -> Array:
     return np.asarray(np.linalg.svd(lhs, compute_uv=False), dtype=float)
 
 
+#: the mix (14b) is singular where σ_min ≤ this × σ_max
+_SINGULAR = 1e-12
+
+
 def _regular(lhs: Array) -> NDArray[np.bool_]:
-    """Whether each d×d matrix of (N, d, d) is regular: σ_min > 1e-12 σ_max (False where
+    """Whether each d×d matrix of (N, d, d) is regular: σ_min > :data:`_SINGULAR` σ_max (False where
     not finite). For d = 2 in closed form, σ_max = (‖(a + d, c − b)‖ + ‖(a − d, c + b)‖)/2
     and σ_min = |det|/σ_max (no cancellation, unlike the difference of the two norms): an SVD
     per 2×2 matrix, four a sample with RK4, would cost more than the rest of the reference."""
     if lhs.shape[-1] == 2:
         a, b, c, d = lhs[:, 0, 0], lhs[:, 0, 1], lhs[:, 1, 0], lhs[:, 1, 1]
         largest = 0.5 * (np.hypot(a + d, c - b) + np.hypot(a - d, c + b))
-        return np.asarray(np.abs(a * d - b * c) > 1e-12 * np.maximum(largest, 1e-300)
+        return np.asarray(np.abs(a * d - b * c) > _SINGULAR * np.maximum(largest, 1e-300)
                           * largest)
     sv = _singular_values(lhs)
-    return np.asarray(sv[:, -1] > 1e-12 * np.maximum(sv[:, 0], 1e-300))
+    return np.asarray(sv[:, -1] > _SINGULAR * np.maximum(sv[:, 0], 1e-300))
 
 
 def _first_failure(stages: _Stages, valid: int) -> tuple[int, int] | None:
